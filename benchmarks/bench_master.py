@@ -29,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--case", default="sim1")
     args = parser.parse_args(argv)
 
-    data = load_scenario(args.scenario).cases[args.case].system
+    data = load_scenario(args.scenario).cases[args.case].data
     data["experiment"]["stop_time"] = args.stop_time
     system = system_from_dict(data)
     report(f"{args.scenario}/{args.case}", system, time_backends(system, args.reps), args.reps)

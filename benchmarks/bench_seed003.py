@@ -47,7 +47,7 @@ class PerJointSelfLearningFLC(RevoluteSelfLearningFLC):
 def backends(reps: int, stop_time: float) -> None:
     scenario = load_scenario("seed003_table5_3")
     for case in ("basic_T1", "sl_T1"):
-        data = scenario.cases[case].system
+        data = scenario.cases[case].data
         data["experiment"]["stop_time"] = stop_time
         system = system_from_dict(data)
         report(f"seed003_table5_3/{case}", system, time_backends(system, reps), reps)

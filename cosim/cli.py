@@ -1,8 +1,9 @@
 """``robocosim``: build FMUs, list what there is, run the papers' experiments.
 
 A thin layer over the library (FMPy's manner): every command calls library functions
-that return data, and only this module prints. Errors are one line on stderr with a
-non-zero exit (2 for bad input, 1 for a run that stopped early), never a traceback.
+that return data, and only this module prints. Errors are one line on stderr (one per
+problem) with a non-zero exit -- 2 for bad input, 1 for a run that stopped early, 130 and
+143 for a run interrupted by SIGINT and SIGTERM -- never a traceback.
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from typing import Sequence
 
 from plant_models.base import ParameterError
 
-from cosim.errors import RobocosimError, SimulationError
+from cosim.errors import RobocosimError, RunInterrupted, SimulationError
 
 DEFAULT_SCENARIO = "seed004_scara"
 
@@ -21,11 +22,16 @@ DEFAULT_SCENARIO = "seed004_scara"
 def _build(args: argparse.Namespace) -> int:
     from fmpy.validation import validate_fmu
 
-    from cosim.catalog import models
+    from cosim.catalog import get_model, models
     from cosim.export import build_fmus, default_fmu_dir
+
+    from cosim.runner import check_fmu_dir
 
     names = args.models or list(models())
     directory = Path(args.out) if args.out else default_fmu_dir()
+    for name in names:
+        get_model(name)  # unknown model: one line, before building anything
+    check_fmu_dir(directory)
     paths = build_fmus(names, directory, force=True, progress=not args.quiet)
     problems = 0
     for path in paths:
@@ -89,8 +95,8 @@ def _info(args: argparse.Namespace) -> int:
         print(scenario.description.strip())
     print("components:")
     any_case = next(iter(scenario.cases.values()))
-    for instance, table in any_case.system.get("components", {}).items():
-        print(f"  {instance:<10} {table.get('model') or table.get('fmu')}")
+    for instance, spec in any_case.system.components.items():
+        print(f"  {instance:<10} {spec.label}")
     print("cases:")
     for case in scenario.cases.values():
         print(f"  {case.name:<14} {case.title}")
@@ -99,31 +105,43 @@ def _info(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from cosim.report import format_result_set, plot_result_set
-    from cosim.scenario import load_scenario, run_scenario
+    from cosim.runner import run_scenario
+    from cosim.scenario import load_scenario, scenario_path
+    from cosim.storage import check_target
 
-    scenario = load_scenario(args.scenario)
-    out = Path(args.out) if args.out else Path("results") / scenario.name
+    name = scenario_path(args.scenario).stem
+    out = Path(args.out) if args.out else Path("results") / name
+    check_target(out)  # before loading: a bad --out costs nothing
+    scenario = load_scenario(args.scenario, assignments=args.set, stop_time=args.stop_time, step=args.step,
+                             algorithm=args.algorithm, cases=args.case)
     progress = not args.quiet
 
-    def announce(name: str, case: object) -> None:
+    def announce(case_name: str, case: object) -> None:
         if progress:
-            print(f"running {scenario.name} / {name} ...", file=sys.stderr, flush=True)
+            print(f"running {scenario.name} / {case_name} ...", file=sys.stderr, flush=True)
 
     try:
-        results = run_scenario(scenario.path, cases=args.case or None, assignments=args.set,
-                               stop_time=args.stop_time, step=args.step, backend=args.backend,
+        results = run_scenario(scenario, cases=args.case or None, backend=args.backend,
                                fmu_dir=Path(args.fmu_dir) if args.fmu_dir else None, out=out,
                                progress=progress, on_case=announce)
     except SimulationError as error:
         if error.result is not None and len(error.result):
             print(format_result_set(error.result))
+            _warn(error.result)
         raise
     print(format_result_set(results))
+    _warn(results)
     if args.plot:
         path = plot_result_set(results, out / "tracking.png")
         print(f"\nplot: {path}")
     print(f"\nresults: {out}  (robocosim.load_result({str(out)!r}))")
     return 0
+
+
+def _warn(results: object) -> None:
+    warnings = dict.fromkeys(w for r in results.results.values() for w in r.metadata.get("warnings", []))
+    for warning in warnings:
+        print(f"robocosim: warning: {warning}", file=sys.stderr)
 
 
 def _show(args: argparse.Namespace) -> int:
@@ -141,10 +159,10 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="robocosim",
         description="Robot plants and controllers of published papers as FMUs, co-simulated with fmpy.")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("build", help="build the FMUs of the catalogue models")
     p.add_argument("models", nargs="*", help="model names (default: all)")
@@ -170,6 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a parameter in every case (repeatable), e.g. ctl.Kp=100")
     p.add_argument("--stop-time", type=float, help="stop time T (s)")
     p.add_argument("--step", type=float, help="communication step H (s)")
+    p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"),
+                   help="master algorithm for every case (default: the scenario's, else gauss-seidel)")
     p.add_argument("--out", help="result directory (default: results/<scenario>)")
     p.add_argument("--backend", choices=("fmu", "native"), default="fmu",
                    help="run the FMUs (default) or the same models natively")
@@ -185,17 +205,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors as one line, like every other error of the CLI."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"robocosim: error: {message} (see {self.prog} --help)\n")
+
+
+def _error(error: BaseException) -> None:
+    problems = getattr(error, "problems", None) or str(error).splitlines() or [type(error).__name__]
+    for line in problems:
+        print(f"robocosim: error: {line}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``robocosim`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return args.func(args)
+    except RunInterrupted as error:
+        print(f"robocosim: {error}", file=sys.stderr)
+        return error.exit_status
     except SimulationError as error:
-        print(f"robocosim: error: {error}", file=sys.stderr)
+        _error(error)
         return 1
     except (RobocosimError, ParameterError) as error:
-        print(f"robocosim: error: {error}", file=sys.stderr)
+        _error(error)
         return 2
     except KeyboardInterrupt:
         print("robocosim: interrupted", file=sys.stderr)

@@ -31,9 +31,12 @@ from typing import Any, Protocol, Sequence
 
 import numpy as np
 
-from cosim.catalog import KINDS, get_model
+from cosim import interrupts
+from cosim.catalog import get_model
 from cosim.components import Component, FmuCache, FmuComponent, NativeComponent
 from cosim.errors import ConfigurationError, SimulationError
+from cosim.ordering import Feedthrough, Schedule
+from cosim.ordering import schedule as make_schedule
 from cosim.system import SystemDescription
 
 __all__ = ["Recording", "Observer", "TimeSeriesObserver", "FixedStepAlgorithm", "simulate", "BACKENDS"]
@@ -61,6 +64,12 @@ class Recording:
         Seconds of wall-clock time for the run (set-up included).
     error : str or None
         Why the run stopped early, or None if it reached the stop time.
+    status : str
+        ``completed``, ``failed`` or ``interrupted`` (SIGINT/SIGTERM, see
+        :mod:`cosim.interrupts`).
+    warnings : list of str
+        What the user should know about how the run was done (a loop broken at a
+        component of unknown feedthrough, say).
     """
 
     time: np.ndarray
@@ -70,10 +79,12 @@ class Recording:
     text_outputs: dict[str, str] = field(default_factory=dict)
     wall_time: float = 0.0
     error: str | None = None
+    status: str = "completed"
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def completed(self) -> bool:
-        return self.error is None
+        return self.status == "completed"
 
     def frame(self) -> Any:
         """The recording as a pandas DataFrame indexed by ``time``."""
@@ -126,10 +137,14 @@ class FixedStepAlgorithm:
     connections : list
         ``((src_instance, src_var), (dst_instance, dst_var))`` pairs.
     algorithm : {"gauss-seidel", "jacobi"}
+    schedule : Schedule, optional
+        The evaluation order (:mod:`cosim.ordering`); by default derived from each
+        component's ``feedthrough``.
     """
 
     def __init__(self, components: list[Component], kinds: dict[str, str],
-                 connections: list[tuple[tuple[str, str], tuple[str, str]]], algorithm: str) -> None:
+                 connections: list[tuple[tuple[str, str], tuple[str, str]]], algorithm: str,
+                 schedule: Schedule | None = None) -> None:
         self.components = components
         self.algorithm = algorithm
         by_name = {c.name: c for c in components}
@@ -148,35 +163,13 @@ class FixedStepAlgorithm:
             c.connect_inputs([name for name, _ in pairs])
             self.wiring[c.name] = _Wiring(c, offsets[c.name], len(c.output_names),
                                           np.array([i for _, i in pairs], dtype=int))
-        rank = {kind: i for i, kind in enumerate(KINDS)}
-        position = {c.name: i for i, c in enumerate(components)}
-        key = lambda c: (rank.get(kinds.get(c.name, ""), len(KINDS)), position[c.name])  # noqa: E731
-        self.state_driven = sorted((c for c in components if not c.feedthrough), key=key)
-        self.feedthrough = self._feedthrough_order([c for c in components if c.feedthrough],
-                                                   connections, key, by_name)
-
-    @staticmethod
-    def _feedthrough_order(components: list[Component], connections: list, key: Any,
-                           by_name: dict[str, Component]) -> list[Component]:
-        names = {c.name for c in components}
-        after: dict[str, set[str]] = {n: set() for n in names}
-        for (src, _), (dst, _) in connections:
-            if src in names and dst in names and src != dst:
-                after[dst].add(src)
-        order: list[Component] = []
-        pending = sorted(components, key=key)
-        while pending:
-            ready = [c for c in pending if not (after[c.name] - {o.name for o in order})]
-            if not ready:
-                loop = ", ".join(c.name for c in pending)
-                raise ConfigurationError(f"algebraic loop between direct-feedthrough components: {loop}")
-            order.append(ready[0])
-            pending.remove(ready[0])
-        self_loops = [c.name for c in components
-                      if any(src == dst == c.name for (src, _), (dst, _) in connections)]
-        if self_loops:
-            raise ConfigurationError(f"algebraic loop: {self_loops[0]} feeds its own input")
-        return order
+        if schedule is None:
+            kinds_of = {c.name: kinds.get(c.name, "") for c in components}
+            declared = {c.name: Feedthrough(bool(c.feedthrough), "declared") for c in components}
+            schedule = make_schedule([c.name for c in components], kinds_of, declared, connections, algorithm)
+        self.schedule = schedule
+        self.state_driven = [by_name[n] for n in schedule.state_driven]
+        self.feedthrough = [by_name[n] for n in schedule.feedthrough]
 
     # -- call order: setup -> initialize -> step ... -> finish -------------------------------------
 
@@ -231,21 +224,8 @@ class FixedStepAlgorithm:
         return texts
 
 
-def _feedthrough_of_fmu(path: Path) -> bool:
-    from fmpy import read_model_description
-
-    description = read_model_description(str(path))
-    inputs = {v for v in description.modelVariables if v.causality == "input"}
-    if not inputs:
-        return False
-    for unknown in description.outputs:
-        if unknown.dependencies is None or any(d in inputs for d in unknown.dependencies):
-            return True
-    return False
-
-
 def _make_components(system: SystemDescription, backend: str, fmu_dir: Path | None,
-                     cache: FmuCache, progress: bool) -> tuple[list[Component], dict[str, str]]:
+                     cache: FmuCache, progress: bool, schedule: Schedule) -> tuple[list[Component], dict[str, str]]:
     from cosim.export import ensure_fmus
 
     if backend not in BACKENDS:
@@ -253,23 +233,25 @@ def _make_components(system: SystemDescription, backend: str, fmu_dir: Path | No
     kinds: dict[str, str] = {}
     catalogue = sorted({s.model for s in system.components.values() if s.model})
     paths = ensure_fmus(catalogue, fmu_dir, progress=progress) if backend == "fmu" and catalogue else {}
+    direct = set(schedule.feedthrough)
     components: list[Component] = []
     for name, spec in system.components.items():
         variables = system.variables(name)
+        parameters = dict(spec.parameters)
         if spec.model is not None:
             model_class = get_model(spec.model)
             kinds[name] = model_class.kind
             if backend == "native":
-                components.append(NativeComponent(name, variables, model_class, spec.parameters))
+                component: Component = NativeComponent(name, variables, model_class, parameters)
             else:
-                components.append(FmuComponent(name, variables, paths[spec.model], spec.parameters, cache,
-                                               feedthrough=bool(model_class.feedthrough)))
+                component = FmuComponent(name, variables, paths[spec.model], parameters, cache)
         else:
             if backend == "native":
                 raise ConfigurationError(
                     f"{name} is an external FMU ({spec.fmu}); the native backend runs catalogue models only")
-            components.append(FmuComponent(name, variables, spec.fmu, spec.parameters, cache,
-                                           feedthrough=_feedthrough_of_fmu(spec.fmu)))
+            component = FmuComponent(name, variables, spec.fmu, parameters, cache)
+        component.feedthrough = name in direct
+        components.append(component)
     return components, kinds
 
 
@@ -297,20 +279,31 @@ def simulate(system: SystemDescription, backend: str = "fmu", fmu_dir: Path | No
         Always returned, also when the run stopped early (``error`` says why); raising is
         left to the caller, which can then keep the partial result.
     """
+    with interrupts.deferred():
+        return _simulate(system, backend, fmu_dir, progress, observers)
+
+
+def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, progress: bool,
+              observers: Sequence[Observer]) -> Recording:
     started = time.perf_counter()
     n = system.steps
     h, t0 = float(system.step), float(system.start_time)
+    t = t0
     recorder = TimeSeriesObserver()
     cache = FmuCache()
     components: list[Component] = []
     error: str | None = None
+    status = "failed"
+    warnings: list[str] = []
     texts: dict[str, str] = {}
     algorithm: FixedStepAlgorithm | None = None
     stack = contextlib.ExitStack()
     try:
-        components, kinds = _make_components(system, backend, fmu_dir, cache, progress)
+        schedule = system.schedule()
+        warnings = list(schedule.warnings)
+        components, kinds = _make_components(system, backend, fmu_dir, cache, progress, schedule)
         connections = [(c.source, c.target) for c in system.connections]
-        algorithm = FixedStepAlgorithm(components, kinds, connections, system.algorithm)
+        algorithm = FixedStepAlgorithm(components, kinds, connections, system.algorithm, schedule)
         observers = [recorder, *observers]
         for observer in observers:
             observer.start(algorithm.columns, n + 1)
@@ -324,6 +317,10 @@ def simulate(system: SystemDescription, backend: str = "fmu", fmu_dir: Path | No
             chunk = max(1, n // 200)
             for k in range(n + 1):
                 t = t0 + k * h
+                if interrupts.pending():
+                    status = "interrupted"
+                    error = f"interrupted by {interrupts.SIGNAL_NAMES[interrupts.pending()]} at t = {t:.6g} s"
+                    break
                 row = algorithm.exchange()
                 if not np.isfinite(row).all():
                     bad = int(np.flatnonzero(~np.isfinite(row))[0])
@@ -345,6 +342,7 @@ def simulate(system: SystemDescription, backend: str = "fmu", fmu_dir: Path | No
                 bar.close()
             if error is None:
                 texts = algorithm.finish()
+                status = "completed"
         except SimulationError as failure:
             error = str(failure)
         except Exception as failure:  # a model raised: name the component and the time
@@ -365,9 +363,13 @@ def simulate(system: SystemDescription, backend: str = "fmu", fmu_dir: Path | No
     for c in components:
         for name in c.output_names:
             units[f"{c.name}.{name}"] = c.variables[name].unit
+    if interrupts.pending() and status == "failed":  # the signal made an FMU call fail
+        status = "interrupted"
+        error = f"interrupted by {interrupts.SIGNAL_NAMES[interrupts.pending()]} at t = {t:.6g} s"
     return Recording(time=recorder.time[:count].copy(), columns=algorithm.columns,
                      values=recorder.values[:count].copy(), units=units, text_outputs=texts,
-                     wall_time=time.perf_counter() - started, error=error)
+                     wall_time=time.perf_counter() - started, error=error, status=status,
+                     warnings=warnings)
 
 
 def _progress_bar(total: int, enabled: bool) -> Any:

@@ -7,6 +7,7 @@ from typing import Any
 
 import pandas as pd
 
+from cosim.errors import RobocosimError
 from cosim.results import PaperFigure, ResultSet
 
 __all__ = ["format_result_set", "plot_result_set"]
@@ -104,7 +105,7 @@ def plot_result_set(results: ResultSet, path: str | Path, cases: list[str] | Non
         per_case.append((case, tracked_signals(tracking, result.timeseries, units, case)))
     n_signals = max((len(s) for _, s in per_case), default=0)
     if n_signals == 0:
-        raise ValueError("nothing to plot: the scenario tracks no signals")
+        raise RobocosimError("nothing to plot: no reported case has tracked signals")
     fig, axes = plt.subplots(2 * len(per_case), n_signals, figsize=(4.2 * n_signals, 3.2 * len(per_case)),
                              squeeze=False, sharex=True)
     for row, (case, signals) in enumerate(per_case):

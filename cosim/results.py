@@ -14,23 +14,120 @@ Files of a Result directory: ``timeseries.parquet``/``.csv`` (index ``time``, co
 ``result.json`` (metadata: scenario, case, parameters, versions, step, wall time, status).
 A ResultSet directory has one sub-directory per case plus ``resultset.json``,
 ``metrics.csv`` and ``comparison.csv`` (ours beside the paper's figures).
+
+A result directory is written whole or not at all (:mod:`cosim.storage`): a run writes
+aside and swaps the finished (or failed, or interrupted: ``status`` says which) result into
+place. :func:`load_result` checks what it reads -- every file present and readable, row
+counts of Parquet, CSV and ``result.json`` agreeing, statuses consistent -- and says in
+one line what is wrong.
 """
 from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
 import pandas as pd
 
-from cosim.errors import RobocosimError
+from cosim.claims import Claim, evaluate_claims
+from cosim.errors import ResultError
+from cosim.storage import ResultWriter, reading
 
-__all__ = ["Result", "ResultSet", "load_result", "PaperFigure"]
+__all__ = ["Result", "ResultSet", "load_result", "PaperFigure", "STATUSES", "valid_case_name"]
 
 RESULT_FILE = "result.json"
 SET_FILE = "resultset.json"
+CASE_FILES = ("timeseries.parquet", "timeseries.csv", "metrics.parquet", "metrics.csv", RESULT_FILE)
+#: completed: reached the stop time; failed: stopped by an error; interrupted: by SIGINT/SIGTERM
+STATUSES = ("completed", "failed", "interrupted")
+_CASE_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+-]*$")
+
+
+def valid_case_name(name: str) -> bool:
+    """Whether ``name`` can be a case (and so a directory) name: no path separators, no
+    ``..``, not hidden, letters, digits and ``_.+-`` only."""
+    return bool(_CASE_NAME.match(name)) and ".." not in name
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        data = json.loads(path.read_bytes())
+    except FileNotFoundError:
+        raise ResultError(f"{path.parent} is not a complete robocosim result ({path.name} missing)") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ResultError(f"{path} is corrupt: {error}") from None
+    except OSError as error:
+        raise ResultError(f"cannot read {path}: {error.strerror}") from None
+    if not isinstance(data, dict):
+        raise ResultError(f"{path} is corrupt: expected a JSON object, got {type(data).__name__}")
+    return data
+
+
+#: fields of result.json that robocosim reads back, and their types (None is allowed for all)
+_FIELDS = {"rows": int, "metric_rows": int, "status": str, "error": str, "wall_time_s": (int, float),
+           "recorded_until": (int, float), "step": (int, float), "start_time": (int, float),
+           "stop_time": (int, float), "backend": str, "case": str, "scenario": str, "title": str,
+           "text_outputs": dict, "units": dict, "warnings": list, "components": dict}
+
+
+def _check_fields(path: Path, metadata: dict[str, Any]) -> None:
+    for key, kind in _FIELDS.items():
+        value = metadata.get(key)
+        if value is not None and (not isinstance(value, kind) or isinstance(value, bool)):
+            raise ResultError(f"{path} is corrupt: {key!r} should be {getattr(kind, '__name__', 'a number')}, "
+                              f"got {type(value).__name__}")
+    for key in ("text_outputs", "units"):
+        if not all(isinstance(v, str) for v in (metadata.get(key) or {}).values()):
+            raise ResultError(f"{path} is corrupt: every value of {key!r} should be text")
+
+
+def _check_set_fields(path: Path, meta: dict[str, Any]) -> None:
+    """The fields of resultset.json that tables, plots and claims read back."""
+    from pydantic import BaseModel, ConfigDict, ValidationError
+
+    from cosim import schema
+
+    class SetFields(BaseModel):
+        model_config = ConfigDict(extra="allow", strict=True)
+        title: str = ""
+        source: str = ""
+        description: str = ""
+        backend: str = ""
+        paper: dict[str, schema.PaperTable] = {}
+        case_titles: dict[str, str] = {}
+        reported: list[str] = []
+        report_metrics: list[schema.Metric] = []  # type: ignore[valid-type]
+        claims: list[schema.ClaimTable] = []
+        tracking: list[schema.TrackingTable] = []
+
+    try:
+        SetFields.model_validate(meta)
+    except ValidationError as error:
+        first = error.errors(include_url=False)[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise ResultError(f"{path} is corrupt: {where}: {first['msg']}") from None
+
+
+def _read_parquet(path: Path) -> pd.DataFrame:
+    if not path.is_file():
+        raise ResultError(f"{path.parent} is not a complete robocosim result ({path.name} missing)")
+    try:
+        return pd.read_parquet(path)
+    except Exception as error:  # pyarrow raises its own error types for corrupt files
+        first = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise ResultError(f"{path} is corrupt: {first}") from None
+
+
+def _csv_rows(path: Path) -> int:
+    if not path.is_file():
+        raise ResultError(f"{path.parent} is not a complete robocosim result ({path.name} missing)")
+    with open(path, "rb") as file:
+        data = file.read()
+    lines = data.count(b"\n") + (0 if data.endswith(b"\n") or not data else 1)
+    return max(lines - 1, 0)  # the header
 
 
 def _json_safe(value: Any) -> Any:
@@ -63,26 +160,58 @@ class Result:
     def text_outputs(self) -> dict[str, str]:
         return dict(self.metadata.get("text_outputs", {}))
 
+    @property
+    def status(self) -> str:
+        """``completed``, ``failed`` or ``interrupted``."""
+        return str(self.metadata.get("status", "failed"))
+
     def save(self, directory: str | Path) -> Path:
-        """Write the result files into ``directory`` (created if needed)."""
+        """Write the result files into ``directory`` as they are (no staging).
+
+        :meth:`ResultSet.save` and the runner call this inside a staging folder; to save a
+        lone Result atomically use ``ResultSet.save`` or :class:`cosim.storage.ResultWriter`.
+        """
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
         self.timeseries.to_parquet(directory / "timeseries.parquet")
         self.timeseries.to_csv(directory / "timeseries.csv")
         self.metrics.to_parquet(directory / "metrics.parquet")
         self.metrics.to_csv(directory / "metrics.csv")
-        (directory / RESULT_FILE).write_text(json.dumps(_json_safe(self.metadata), indent=2) + "\n")
+        metadata = dict(self.metadata, rows=len(self.timeseries), metric_rows=len(self.metrics))
+        (directory / RESULT_FILE).write_text(json.dumps(_json_safe(metadata), indent=2) + "\n")
         return directory
 
     @classmethod
     def load(cls, directory: str | Path) -> "Result":
+        """Read a case directory back, checking it (one-line :class:`ResultError` if not)."""
         directory = Path(directory)
-        try:
-            metadata = json.loads((directory / RESULT_FILE).read_text())
-            timeseries = pd.read_parquet(directory / "timeseries.parquet")
-            metrics = pd.read_parquet(directory / "metrics.parquet")
-        except FileNotFoundError as error:
-            raise RobocosimError(f"{directory} is not a robocosim result ({Path(error.filename).name} missing)") from None
+        with reading(directory):
+            return cls._load(directory)
+
+    @classmethod
+    def _load(cls, directory: Path) -> "Result":
+        if not directory.is_dir():
+            raise ResultError(f"{directory} is not a directory")
+        metadata = _read_json(directory / RESULT_FILE)
+        _check_fields(directory / RESULT_FILE, metadata)
+        status = metadata.get("status")
+        if status not in STATUSES:
+            raise ResultError(f"{directory / RESULT_FILE}: unknown status {status!r}; expected one of {', '.join(STATUSES)}")
+        timeseries = _read_parquet(directory / "timeseries.parquet")
+        metrics = _read_parquet(directory / "metrics.parquet")
+        expected = metadata.pop("rows", None)
+        expected_metrics = metadata.pop("metric_rows", None)
+        counts = {"timeseries.parquet": len(timeseries), "timeseries.csv": _csv_rows(directory / "timeseries.csv")}
+        if expected is not None:
+            counts["result.json"] = expected
+        if len(set(counts.values())) > 1:
+            found = ", ".join(f"{name} {n}" for name, n in counts.items())
+            raise ResultError(f"{directory} is inconsistent: time series rows differ ({found})")
+        metric_counts = {len(metrics), _csv_rows(directory / "metrics.csv")} | (
+            {expected_metrics} if expected_metrics is not None else set())
+        if len(metric_counts) > 1:
+            raise ResultError(f"{directory} is inconsistent: metrics rows differ between metrics.parquet, "
+                              "metrics.csv and result.json")
         return cls(timeseries=timeseries, metrics=metrics, metadata=metadata)
 
     def __eq__(self, other: object) -> bool:
@@ -157,6 +286,11 @@ class ResultSet:
         return all(r.completed for r in self.results.values())
 
     @property
+    def status(self) -> str:
+        """``completed`` if every case completed, else the first other status of a case."""
+        return next((r.status for r in self.results.values() if not r.completed), "completed")
+
+    @property
     def metrics(self) -> pd.DataFrame:
         """All cases' metrics, indexed by ``(case, signal)``."""
         if not self.results:
@@ -186,31 +320,53 @@ class ResultSet:
 
     def claims(self) -> pd.DataFrame:
         """The scenario's claims (orderings between cases) with our numbers and verdicts."""
-        from cosim.scenario import evaluate_claims
-
-        return evaluate_claims(self.metadata.get("claims", []), self)
+        claims = [Claim.from_dict(c) for c in self.metadata.get("claims", [])]
+        return evaluate_claims(claims, self)
 
     def save(self, directory: str | Path) -> Path:
-        directory = Path(directory)
-        directory.mkdir(parents=True, exist_ok=True)
-        for case, result in self.results.items():
-            result.save(directory / case)
-        meta = dict(self.metadata, scenario=self.scenario, cases=list(self.results))
-        (directory / SET_FILE).write_text(json.dumps(_json_safe(meta), indent=2) + "\n")
+        """Write the whole set atomically into ``directory`` (see :mod:`cosim.storage`)."""
+        with ResultWriter(directory) as writer:
+            for case, result in self.results.items():
+                result.save(writer.staging / case)
+            self.save_summary(writer.staging)
+            return writer.commit()
+
+    def save_summary(self, directory: Path) -> None:
+        """Write ``resultset.json`` and the set's tables into ``directory`` (cases already there)."""
+        statuses = {case: r.status for case, r in self.results.items()}
+        meta = dict(self.metadata, scenario=self.scenario, cases=list(self.results), statuses=statuses,
+                    status=self.status)
         if self.results:
             self.metrics.to_csv(directory / "metrics.csv")
             self.comparison().to_csv(directory / "comparison.csv", index=False)
             if self.metadata.get("claims"):
                 self.claims().to_csv(directory / "claims.csv", index=False)
-        return directory
+        (directory / SET_FILE).write_text(json.dumps(_json_safe(meta), indent=2) + "\n")
 
     @classmethod
     def load(cls, directory: str | Path) -> "ResultSet":
+        """Read a run directory back, checking it (one-line :class:`ResultError` if not)."""
         directory = Path(directory)
-        meta = json.loads((directory / SET_FILE).read_text())
-        cases = meta.pop("cases")
-        scenario = meta.pop("scenario")
-        return cls(scenario=scenario, results={c: Result.load(directory / c) for c in cases}, metadata=meta)
+        with reading(directory):
+            meta = _read_json(directory / SET_FILE)
+            _check_set_fields(directory / SET_FILE, meta)
+            cases, scenario = meta.pop("cases", None), meta.pop("scenario", None)
+            statuses, status = meta.pop("statuses", None), meta.pop("status", None)
+            if not isinstance(cases, list) or not all(isinstance(c, str) and valid_case_name(c) for c in cases):
+                raise ResultError(f"{directory / SET_FILE} is corrupt: 'cases' must list case names, got {cases!r}")
+            if not isinstance(scenario, str):
+                raise ResultError(f"{directory / SET_FILE} is corrupt: 'scenario' missing")
+            results = {}
+            for case in cases:
+                if not (directory / case).is_dir():
+                    raise ResultError(f"{directory} is incomplete: case {case} is listed but its directory is missing")
+                results[case] = Result._load(directory / case)
+        loaded = cls(scenario=scenario, results=results, metadata=meta)
+        if statuses is not None and statuses != {c: r.status for c, r in results.items()}:
+            raise ResultError(f"{directory} is inconsistent: the case statuses in {SET_FILE} differ from the cases'")
+        if status is not None and status != loaded.status:
+            raise ResultError(f"{directory} is inconsistent: {SET_FILE} says {status}, its cases say {loaded.status}")
+        return loaded
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, ResultSet):
@@ -226,8 +382,12 @@ def load_result(path: str | Path) -> Result | ResultSet:
     directory of a single case.
     """
     path = Path(path)
+    if not path.exists():
+        raise ResultError(f"{path} does not exist")
+    if not path.is_dir():
+        raise ResultError(f"{path} is not a result directory")
     if (path / SET_FILE).is_file():
         return ResultSet.load(path)
     if (path / RESULT_FILE).is_file():
         return Result.load(path)
-    raise RobocosimError(f"{path} holds no robocosim result ({SET_FILE} or {RESULT_FILE})")
+    raise ResultError(f"{path} holds no robocosim result ({SET_FILE} or {RESULT_FILE})")

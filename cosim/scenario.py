@@ -1,4 +1,4 @@
-"""Scenarios: the papers' experiments as data, and running them.
+"""Scenarios: the papers' experiments as data, loaded into frozen, validated objects.
 
 A scenario file is a system description (see :mod:`cosim.system`) plus::
 
@@ -39,34 +39,39 @@ A scenario file is a system description (see :mod:`cosim.system`) plus::
 A claim's ``signal`` is a label, ``"max"``/``"mean"`` over the signals, or ``"all"``
 (every signal must satisfy it, compared label by label). Without ``[cases]`` a scenario
 has the single case ``run``, with its figures in a top-level ``[paper]`` table.
+
+Load, then run (libcosim's parser / execution split): :func:`load_scenario` reads the file,
+applies the command line's overrides (``--set``, ``--stop-time`` ...) and checks *everything*
+-- the form of every table (:mod:`cosim.schema`), every case's system, tracked signals and
+their units, the paper's figures, claims, carries, case names -- reporting every problem at
+once, before anything runs. :mod:`cosim.runner` takes the frozen :class:`Scenario`.
 """
 from __future__ import annotations
 
 import copy
-import datetime
-import platform
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Iterable, Mapping
 
-import numpy as np
 import pandas as pd
 
-from cosim.errors import ConfigurationError, ScenarioError, SimulationError
-from cosim.master import Recording, simulate
-from cosim.metrics import METRIC_COLUMNS, STEADY_STATE_WINDOW, TrackedSignal, metrics_frame
-from cosim.results import PaperFigure, Result, ResultSet
-from cosim.system import SYSTEM_KEYS, load_toml, system_from_dict
+from cosim import schema
+from cosim.claims import AGGREGATES, Claim, ClaimSide, evaluate_claims
+from cosim.errors import ConfigurationError, ScenarioError
+from cosim.metrics import METRIC_COLUMNS, STEADY_STATE_WINDOW, TrackedSignal
+from cosim.results import PaperFigure, valid_case_name
+from cosim.system import SYSTEM_KEYS, SystemDescription, load_toml, system_from_dict
 from cosim.units import UnitError, conversion_factor
 
-__all__ = ["Scenario", "scenario_names", "load_scenario", "run_scenario", "evaluate_claims", "parse_assignment"]
+__all__ = [
+    "Scenario", "Case", "Tracking", "Overrides", "scenario_names", "load_scenario", "scenario_from_dict",
+    "parse_assignment",
+    "tracked_signals", "evaluate_claims", "run_scenario", "DEFAULT_REPORT",
+]
 
-SCENARIO_KEYS = ("title", "source", "description", "tracking", "report", "cases", "paper", "claims")
-CASE_KEYS = ("title", "description", "paper", "carry_from", "carry", "report") + SYSTEM_KEYS
 DEFAULT_REPORT = ("rms_error", "max_abs_error")
-CLAIM_OPS = {"<": np.less, "<=": np.less_equal, ">": np.greater, ">=": np.greater_equal}
 
 
 def _builtin_dir() -> Path:
@@ -88,114 +93,442 @@ def _deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any
     return merged
 
 
-@dataclass
+# -- tracking ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Tracking:
+    """A tracked signal and its reference: one metrics row per element.
+
+    ``units`` are display units (converted from the recorded SI units); ``labels`` name the
+    rows (default: the signal's column names).
+    """
+
+    signal: str
+    reference: str
+    control: str | None = None
+    saturation: str | None = None
+    steady_state_window: float = STEADY_STATE_WINDOW
+    labels: tuple[str, ...] | None = None
+    units: tuple[str, ...] | None = None
+
+    @classmethod
+    def from_table(cls, table: schema.TrackingTable | Mapping[str, Any]) -> "Tracking":
+        data = table.model_dump() if isinstance(table, schema.TrackingTable) else dict(table)
+        return cls(signal=data["signal"], reference=data["reference"], control=data.get("control"),
+                   saturation=data.get("saturation"),
+                   steady_state_window=data.get("steady_state_window") or STEADY_STATE_WINDOW,
+                   labels=tuple(data["labels"]) if data.get("labels") else None,
+                   units=tuple(data["units"]) if data.get("units") else None)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"signal": self.signal, "reference": self.reference, "control": self.control,
+                "saturation": self.saturation, "steady_state_window": self.steady_state_window,
+                "labels": list(self.labels) if self.labels else None,
+                "units": list(self.units) if self.units else None}
+
+    def rows(self, columns: Mapping[str, str], where: str) -> list[tuple[str, str, str, str, str | None, str | None, float]]:
+        """``(label, display unit, signal column, reference column, control column,
+        saturation column, scale)`` per element, checked against the recorded ``columns``
+        (column -> unit); a ConfigurationError lists every problem."""
+        problems: list[str] = []
+
+        def expand(name: str | None, role: str) -> list[str | None] | None:
+            if name is None:
+                return None
+            if name in columns:
+                return [name]
+            found = [c for c in columns if c.startswith(name + "[")]
+            if not found:
+                problems.append(f"{where}: tracking {self.signal}: {role} {name!r} is not a recorded output")
+                return None
+            return found
+
+        ys = expand(self.signal, "signal")
+        rs = expand(self.reference, "reference")
+        us = expand(self.control, "control")
+        ss = expand(self.saturation, "saturation")
+        if problems or ys is None or rs is None:
+            raise ConfigurationError.from_problems(problems)
+        n = len(ys)
+        us = us or [None] * n
+        ss = ss or [None] * n
+        if not len(rs) == len(us) == len(ss) == n:
+            raise ConfigurationError(
+                f"{where}: tracking {self.signal}: signal ({n}), reference ({len(rs)}), control ({len(us)}) "
+                f"and saturation ({len(ss)}) sizes differ")
+        labels = list(self.labels) if self.labels else list(ys)
+        units = list(self.units) if self.units else [columns[y] for y in ys]
+        if len(labels) != n:
+            problems.append(f"{where}: tracking {self.signal}: {n} signals need {n} labels, got {len(labels)}")
+        elif len(set(labels)) != n:
+            problems.append(f"{where}: tracking {self.signal}: labels must differ, got {labels}")
+        if len(units) != n:
+            problems.append(f"{where}: tracking {self.signal}: {n} signals need {n} units, got {len(units)}")
+        if problems:
+            raise ConfigurationError.from_problems(problems)
+        rows = []
+        for y, r, u, sat, label, unit in zip(ys, rs, us, ss, labels, units):
+            try:
+                scale = conversion_factor(columns[y], unit)
+                conversion_factor(columns[r], unit)
+            except UnitError as error:
+                problems.append(f"{where}: tracking {y}: {error}")
+                continue
+            rows.append((label, unit, y, r, u, sat, scale))
+        if problems:
+            raise ConfigurationError.from_problems(problems)
+        return rows
+
+
+def tracked_signals(tracking: Iterable[Tracking | Mapping[str, Any]], frame: pd.DataFrame,
+                    units: Mapping[str, str], where: str) -> list[TrackedSignal]:
+    """The rows of the metrics table of a recorded ``frame``, in the display units."""
+    signals = []
+    time = frame.index.to_numpy()
+    columns = {c: units.get(c, "") for c in frame.columns}
+    for item in tracking:
+        spec = item if isinstance(item, Tracking) else Tracking.from_table(item)
+        for label, unit, y, r, u, sat, scale in spec.rows(columns, where):
+            signals.append(TrackedSignal(label=label, unit=unit, time=time,
+                                         signal=frame[y].to_numpy() * scale,
+                                         reference=frame[r].to_numpy() * scale,
+                                         control=frame[u].to_numpy() if u else None,
+                                         saturation=frame[sat].to_numpy() if sat else None,
+                                         steady_state_window=float(spec.steady_state_window)))
+    return signals
+
+
+# -- cases and scenarios ---------------------------------------------------------------------
+
+@dataclass(frozen=True)
 class Case:
+    """One run of a scenario: its validated system, the paper's figures, its carries.
+
+    ``data`` is the case's system as plain data (the base deep-merged with the case's
+    overrides and the command line's); ``system`` the validated description of it.
+    ``carry`` maps ``"instance.parameter"`` to a text output ``"instance.output"`` of the
+    case ``carry_from``, which runs first.
+    """
+
     name: str
     title: str
-    system: dict[str, Any]
-    paper: dict[str, dict[str, Any]] = field(default_factory=dict)
+    description: str
+    system: SystemDescription
+    data: Mapping[str, Any]
+    paper: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     carry_from: str | None = None
-    carry: dict[str, str] = field(default_factory=dict)
+    carry: Mapping[str, str] = field(default_factory=dict)
     report: bool = True
 
 
-@dataclass
+@dataclass(frozen=True)
+class Overrides:
+    """What the command line (or an API call) changes in every case."""
+
+    assignments: tuple[tuple[str, str, Any], ...] = ()
+    stop_time: float | None = None
+    step: float | None = None
+    algorithm: str | None = None
+    interface: str | None = None
+    solver: str | None = None
+
+    @classmethod
+    def make(cls, assignments: Iterable[str | tuple[str, str, Any]] | None = None, **values: Any) -> "Overrides":
+        parsed = tuple(a if isinstance(a, tuple) else parse_assignment(a) for a in assignments or ())
+        return cls(assignments=parsed, **values)
+
+    def unmatched(self, datas: Iterable[Mapping[str, Any]]) -> list[str]:
+        """One line per assignment whose component is in none of the cases."""
+        instances: dict[str, None] = {}
+        for data in datas:
+            if isinstance(data.get("components"), dict):
+                instances.update(dict.fromkeys(data["components"]))
+        return [f"--set {instance}.{parameter}: no component {instance!r}; "
+                f"components: {', '.join(instances)}"
+                for instance, parameter, _ in self.assignments if instance not in instances]
+
+    def apply(self, data: dict[str, Any], where: str, problems: list[str]) -> dict[str, Any]:
+        """``data`` (a case's system) with the overrides; an assignment applies to the case
+        only if the case has that component."""
+        data = copy.deepcopy(data)
+        components = data.get("components")
+        if not isinstance(components, dict):
+            return data  # the schema reports it
+        for instance, parameter, value in self.assignments:
+            if instance not in components:
+                continue  # cases without it are left alone; no case at all: see unmatched()
+            if isinstance(components[instance], dict):
+                components[instance].setdefault("parameters", {})[parameter] = value
+        experiment = data.setdefault("experiment", {})
+        if isinstance(experiment, dict):
+            for key in ("stop_time", "step", "algorithm", "solver"):
+                if getattr(self, key) is not None:
+                    experiment[key] = getattr(self, key)
+        if self.interface is not None:
+            from cosim.catalog import models
+
+            for table in components.values():
+                kind = getattr(models().get(table.get("model")), "kind", None) if isinstance(table, dict) else None
+                if kind == "plant":
+                    table["interface"] = self.interface
+        return data
+
+
+@dataclass(frozen=True)
 class Scenario:
-    """A parsed scenario file: base system, tracking, cases, paper figures and claims."""
+    """A loaded, validated scenario: its cases, what to track, the paper's figures and claims."""
 
     name: str
     path: Path
     title: str
     source: str
     description: str
-    tracking: list[dict[str, Any]]
-    report_metrics: list[str]
-    cases: dict[str, Case]
-    claims: list[dict[str, Any]]
+    tracking: tuple[Tracking, ...]
+    report_metrics: tuple[str, ...]
+    cases: Mapping[str, Case]
+    claims: tuple[Claim, ...]
+    overrides: Overrides = field(default_factory=Overrides)
 
-    def case_order(self, selected: list[str] | None = None) -> list[str]:
+    @property
+    def labels(self) -> list[str]:
+        """Labels of the tracked signals (the rows of every case's metrics)."""
+        case = next(iter(self.cases.values()))
+        columns = case.system.recorded_columns()
+        return [row[0] for t in self.tracking for row in t.rows(columns, str(self.path))]
+
+    def case_order(self, selected: Iterable[str] | None = None) -> list[str]:
         """Cases to run, in file order, with the cases they carry from added before them."""
-        wanted = list(self.cases) if not selected else selected
+        wanted = list(selected) if selected else list(self.cases)
         for name in wanted:
             if name not in self.cases:
                 raise ScenarioError(
                     f"scenario {self.name} has no case {name!r}; cases: {', '.join(self.cases)}")
         needed: set[str] = set()
-
-        def need(name: str, chain: tuple[str, ...] = ()) -> None:
-            if name in chain:
-                raise ScenarioError(f"scenario {self.name}: cases carry from each other in a loop: {' -> '.join(chain + (name,))}")
-            needed.add(name)
-            source = self.cases[name].carry_from
-            if source is not None:
-                if source not in self.cases:
-                    raise ScenarioError(f"scenario {self.name}: case {name} carries from unknown case {source!r}")
-                need(source, chain + (name,))
-
         for name in wanted:
-            need(name)
+            while name is not None and name not in needed:
+                needed.add(name)
+                name = self.cases[name].carry_from
         return [name for name in self.cases if name in needed]
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a shipped scenario by name, or a scenario file by path."""
+def scenario_path(name_or_path: str | Path) -> Path:
+    """The file of a shipped scenario name, or the given scenario file."""
     text = str(name_or_path)
     path = Path(text)
-    if not (text.endswith(".toml") or path.is_file()):
+    if not (text.endswith(".toml") or path.exists()):
         path = _builtin_dir() / f"{text}.toml"
         if not path.is_file():
             raise ScenarioError(f"unknown scenario {text!r}; known scenarios: {', '.join(scenario_names())}")
-    elif not path.is_file():
+    elif not path.exists():
         raise ScenarioError(f"scenario file {path} does not exist")
-    data = load_toml(path)
-    where = str(path)
-    unknown = set(data) - set(SCENARIO_KEYS) - set(SYSTEM_KEYS)
+    elif path.is_dir():
+        raise ScenarioError(f"{path} is a directory, not a scenario file")
+    return path
+
+
+def load_scenario(name_or_path: str | Path, assignments: Iterable[str | tuple[str, str, Any]] | None = None,
+                  stop_time: float | None = None, step: float | None = None, algorithm: str | None = None,
+                  interface: str | None = None, solver: str | None = None,
+                  cases: Iterable[str] | None = None) -> Scenario:
+    """Load and validate a scenario, with overrides applied to every case.
+
+    Parameters
+    ----------
+    name_or_path : str or path
+        A shipped scenario name (``robocosim list``) or a scenario file.
+    assignments : list of str, optional
+        ``"inst.param=value"`` (value in TOML syntax) for every case.
+    stop_time, step, algorithm, interface, solver : optional
+        Experiment overrides; ``interface="me"`` runs every plant as model exchange.
+    cases : list of str, optional
+        Load only these cases (and those they carry from); default all.
+
+    Raises
+    ------
+    ConfigurationError
+        Every problem of the file and the overrides, one line each.
+    """
+    path = scenario_path(name_or_path)
+    return scenario_from_dict(load_toml(path), path, assignments=assignments, stop_time=stop_time, step=step,
+                              algorithm=algorithm, interface=interface, solver=solver, cases=cases)
+
+
+def scenario_from_dict(data: Mapping[str, Any], path: str | Path = "<scenario>", **options: Any) -> Scenario:
+    """A validated Scenario from parsed TOML (``path`` names it in messages and resolves
+    relative FMU paths); ``options`` as for :func:`load_scenario`."""
+    path = Path(path)
+    selected = options.pop("cases", None)
+    overrides = Overrides.make(options.pop("assignments", None), **options)
+    data = dict(data)
+    table = schema.parse(schema.ScenarioFile, data, str(path))
+    return _build(path, data, table, overrides, list(selected) if selected else None)
+
+
+def _selection(tables: Mapping[str, schema.CaseTable], selected: list[str] | None, where: str) -> list[str]:
+    if not selected:
+        return list(tables)
+    unknown = [name for name in selected if name not in tables]
     if unknown:
-        raise ConfigurationError(
-            f"{where}: unknown key(s) {', '.join(sorted(unknown))}; valid: {', '.join(SCENARIO_KEYS + SYSTEM_KEYS)}")
+        raise ScenarioError(f"scenario {Path(where).stem} has no case {unknown[0]!r}; cases: {', '.join(tables)}")
+    needed: set[str] = set()
+    for name in selected:
+        while name is not None and name in tables and name not in needed:
+            needed.add(name)
+            name = tables[name].carry_from
+    return [name for name in tables if name in needed]
+
+
+def _build(path: Path, data: dict[str, Any], table: schema.ScenarioFile, overrides: Overrides,
+           selected: list[str] | None) -> Scenario:
+    where = str(path)
+    problems: list[str] = []
+    tracking = tuple(Tracking.from_table(t) for t in table.tracking)
+    report_metrics = tuple(table.report.metrics) if table.report.metrics is not None else DEFAULT_REPORT
     base = {k: data[k] for k in SYSTEM_KEYS if k in data}
-    tracking = data.get("tracking", [])
-    tracking = [tracking] if isinstance(tracking, dict) else list(tracking)
-    for i, item in enumerate(tracking):
-        for key in ("signal", "reference"):
-            if key not in item:
-                raise ConfigurationError(f"{where}: tracking[{i}] needs '{key}'")
-    report = data.get("report", {})
-    metrics = list(report.get("metrics", DEFAULT_REPORT))
-    for metric in metrics:
-        if metric not in METRIC_COLUMNS:
-            raise ConfigurationError(f"{where}: report.metrics: unknown metric {metric!r}; valid: {', '.join(METRIC_COLUMNS)}")
-    raw_cases = data.get("cases") or {"run": {"paper": data.get("paper", {})}}
+    all_tables = table.cases or {"run": schema.CaseTable(paper=table.paper)}
+    for name in all_tables:
+        if not valid_case_name(name):
+            problems.append(f"{where}: case name {name!r} cannot name a directory: use letters, digits "
+                            "and _.+- only, not starting with '.' and without '..'")
+    if problems:
+        raise ConfigurationError.from_problems(problems)
+    kept = _selection(all_tables, selected, where)
+    case_tables = {name: all_tables[name] for name in kept}
+    raw_cases = {name: (data.get("cases") or {"run": {}})[name] for name in kept}
+
+    # every case's system, with the overrides; a problem shared by all cases is told once
+    unmatched = overrides.unmatched(
+        [_deep_merge(base, {k: t[k] for k in SYSTEM_KEYS if k in t}) for t in raw_cases.values()])
+    if unmatched:
+        raise ConfigurationError.from_problems(unmatched)
+    per_case: dict[str, list[str]] = {}
+    merged: dict[str, dict[str, Any]] = {}
+    systems: dict[str, SystemDescription] = {}
+    for name, case_table in raw_cases.items():
+        label = f"{where} (case {name})"
+        case_problems: list[str] = []
+        overridden = {k: case_table[k] for k in SYSTEM_KEYS if k in case_table}
+        merged[name] = overrides.apply(_deep_merge(base, overridden), label, case_problems)
+        try:
+            systems[name] = system_from_dict(merged[name], label)
+        except ConfigurationError as error:
+            case_problems.extend(error.problems)
+        per_case[name] = [p.replace(label, "\0") for p in case_problems]
+    _collect(problems, per_case, where)
+    if problems:
+        raise ConfigurationError.from_problems(problems)
+
+    # what each case records must cover what is tracked
+    labels: list[str] = []
+    per_case = {}
+    for name, system in systems.items():
+        label = f"{where} (case {name})"
+        columns = system.recorded_columns()
+        found: list[str] = []
+        case_problems = []
+        for item in tracking:
+            try:
+                found.extend(row[0] for row in item.rows(columns, label))
+            except ConfigurationError as error:
+                case_problems.extend(error.problems)
+        labels = labels or found
+        per_case[name] = [p.replace(label, "\0") for p in case_problems]
+    _collect(problems, per_case, where)
+
     cases: dict[str, Case] = {}
-    for case_name, table in raw_cases.items():
-        bad = set(table) - set(CASE_KEYS)
-        if bad:
-            raise ConfigurationError(
-                f"{where}: cases.{case_name}: unknown key(s) {', '.join(sorted(bad))}; valid: {', '.join(CASE_KEYS)}")
-        overrides = {k: table[k] for k in SYSTEM_KEYS if k in table}
-        paper = table.get("paper", {})
-        for signal, figures in paper.items():
+    for name, case_table in case_tables.items():
+        label = f"{where}: cases.{name}" if table.cases else where
+        for signal, figures in case_table.paper.items():
+            if signal != "*" and signal not in labels:
+                problems.append(f"{label}.paper: no tracked signal {signal!r}; signals: {', '.join(labels) or 'none'}")
             for metric, raw in figures.items():
-                if metric not in METRIC_COLUMNS:
-                    raise ConfigurationError(
-                        f"{where}: cases.{case_name}.paper: unknown metric {metric!r}; valid: {', '.join(METRIC_COLUMNS)}")
                 try:
                     PaperFigure.parse(raw)
                 except ValueError as error:
-                    raise ConfigurationError(f"{where}: cases.{case_name}.paper.{signal}.{metric}: {error}") from None
-        cases[case_name] = Case(name=case_name, title=table.get("title", case_name),
-                                system=_deep_merge(base, overrides), paper=paper,
-                                carry_from=table.get("carry_from"), carry=dict(table.get("carry", {})),
-                                report=bool(table.get("report", True)))
-    claims = list(data.get("claims", []))
-    for i, claim in enumerate(claims):
-        if claim.get("op") not in CLAIM_OPS or "lhs" not in claim or "rhs" not in claim:
-            raise ConfigurationError(f"{where}: claims[{i}] needs lhs, rhs and op (one of {', '.join(CLAIM_OPS)})")
-    scenario = Scenario(name=path.stem, path=path, title=data.get("title", path.stem),
-                        source=data.get("source", ""), description=data.get("description", ""),
-                        tracking=tracking, report_metrics=metrics, cases=cases, claims=claims)
-    scenario.case_order()  # checks carry chains
-    return scenario
+                    problems.append(f"{label}.paper.{signal}.{metric}: {error}")
+        cases[name] = Case(name=name, title=case_table.title or name, description=case_table.description or "",
+                           system=systems[name], data=merged[name],
+                           paper={s: dict(f) for s, f in case_table.paper.items()},
+                           carry_from=case_table.carry_from, carry=dict(case_table.carry),
+                           report=case_table.report)
+    problems.extend(_carry_problems(cases, where, all_tables))
+
+    claims = []
+    for i, claim_table in enumerate(table.claims):
+        sides = []
+        for side_name in ("lhs", "rhs"):
+            side = getattr(claim_table, side_name)
+            if isinstance(side, schema.ClaimSideTable):
+                if side.case not in all_tables:
+                    problems.append(f"{where}: claims[{i}].{side_name}: no case {side.case!r}; "
+                                    f"cases: {', '.join(all_tables)}")
+                if side.signal not in AGGREGATES and side.signal not in labels:
+                    problems.append(f"{where}: claims[{i}].{side_name}: signal {side.signal!r} is not "
+                                    f"{', '.join(AGGREGATES)} or a tracked signal ({', '.join(labels) or 'none'})")
+                sides.append(ClaimSide(case=side.case, metric=side.metric, signal=side.signal))
+            else:
+                sides.append(float(side))
+        if not any(isinstance(s, ClaimSide) for s in sides):
+            problems.append(f"{where}: claims[{i}]: compares two numbers; one side must be a case's metric")
+        claims.append(Claim(text=claim_table.text, lhs=sides[0], op=claim_table.op, rhs=sides[1],
+                            factor=claim_table.factor))
+    if problems:
+        raise ConfigurationError.from_problems(list(dict.fromkeys(problems)))
+    return Scenario(name=path.stem, path=path, title=table.title or path.stem, source=table.source,
+                    description=table.description, tracking=tracking, report_metrics=report_metrics,
+                    cases=cases, claims=tuple(claims), overrides=overrides)
+
+
+def _collect(problems: list[str], per_case: dict[str, list[str]], where: str) -> None:
+    """Add each case's problems; one that every case has is told once, for the file."""
+    everywhere = set.intersection(*(set(p) for p in per_case.values())) if len(per_case) > 1 else set()
+    for message in dict.fromkeys(m for ms in per_case.values() for m in ms if m in everywhere):
+        problems.append(message.replace("\0", where))
+    for name, messages in per_case.items():
+        label = f"{where} (case {name})" if len(per_case) > 1 else where
+        problems.extend(m.replace("\0", label) for m in messages if m not in everywhere)
+
+
+def _carry_problems(cases: Mapping[str, Case], where: str, tables: Mapping[str, Any]) -> list[str]:
+    problems = []
+    for name, case in cases.items():
+        label = f"{where}: cases.{name}"
+        if case.carry and case.carry_from is None:
+            problems.append(f"{label}: 'carry' needs 'carry_from' (the case whose outputs it takes)")
+        if case.carry_from is None:
+            continue
+        if case.carry_from not in cases:
+            problems.append(f"{label}: carries from unknown case {case.carry_from!r}; cases: {', '.join(tables)}")
+            continue
+        chain, current = [name], case.carry_from
+        while current is not None and current in cases:
+            if current in chain:
+                problems.append(f"{where}: cases carry from each other in a loop: {' -> '.join(chain + [current])}")
+                break
+            chain.append(current)
+            current = cases[current].carry_from
+        source = cases[case.carry_from].system
+        for target, output in case.carry.items():
+            instance, _, parameter = target.partition(".")
+            if instance not in case.system.components:
+                problems.append(f"{label}.carry: no component {instance!r} to take {target!r}")
+            else:
+                variables = case.system.variables(instance)
+                spec = next((v for n, v in variables.items() if n == parameter and v.causality == "parameter"), None)
+                if spec is None:
+                    problems.append(f"{label}.carry: {instance} has no parameter {parameter!r}")
+                elif spec.type != "String":
+                    problems.append(f"{label}.carry: {target} is a {spec.type} parameter; a text output "
+                                    "can only be carried into a String parameter")
+            out_instance, _, out_name = output.partition(".")
+            texts = []
+            if out_instance in source.components:
+                texts = [n for n, v in source.variables(out_instance).items()
+                         if v.causality == "output" and v.type == "String"]
+            if out_name not in texts:
+                problems.append(f"{label}.carry: case {case.carry_from} has no text output {output!r}"
+                                + (f"; {out_instance} has: {', '.join(texts)}" if texts else ""))
+    return problems
 
 
 # -- overrides ---------------------------------------------------------------------------------
@@ -204,246 +537,18 @@ def parse_assignment(text: str) -> tuple[str, str, Any]:
     """Parse ``inst.param=value`` (value in TOML syntax, or a bare word as a string)."""
     target, eq, raw = text.partition("=")
     instance, dot, parameter = target.strip().partition(".")
-    if not eq or not dot or not instance or not parameter:
+    if not eq or not dot or not instance or not parameter.strip():
         raise ConfigurationError(f"--set {text!r}: expected INSTANCE.PARAMETER=VALUE, e.g. ctl.Kp=100")
     raw = raw.strip()
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
-    return instance, parameter.strip(), value
+    return instance.strip(), parameter.strip(), value
 
 
-def _apply_overrides(system: dict[str, Any], assignments: list[tuple[str, str, Any]],
-                     stop_time: float | None, step: float | None, where: str) -> dict[str, Any]:
-    system = copy.deepcopy(system)
-    components = system.get("components", {})
-    for instance, parameter, value in assignments:
-        if instance not in components:
-            raise ConfigurationError(
-                f"--set {instance}.{parameter}: no component {instance!r}; components: {', '.join(components)}")
-        components[instance].setdefault("parameters", {})[parameter] = value
-    experiment = system.setdefault("experiment", {})
-    if stop_time is not None:
-        experiment["stop_time"] = stop_time
-    if step is not None:
-        experiment["step"] = step
-    return system
+def run_scenario(*args: Any, **kwargs: Any) -> Any:
+    """Run a scenario (see :func:`cosim.runner.run_scenario`)."""
+    from cosim.runner import run_scenario as run
 
-
-# -- metrics of a recording ----------------------------------------------------------------------
-
-def _expand(frame: pd.DataFrame, name: str, where: str) -> list[str]:
-    if name in frame.columns:
-        return [name]
-    columns = [c for c in frame.columns if c.startswith(name + "[")]
-    if not columns:
-        raise ConfigurationError(f"{where}: tracking: no recorded signal {name!r}")
-    return columns
-
-
-def tracked_signals(tracking: list[dict[str, Any]], frame: pd.DataFrame, units: dict[str, str],
-                    where: str) -> list[TrackedSignal]:
-    """The rows of the metrics table, converted to the display units."""
-    signals = []
-    time = frame.index.to_numpy()
-    for item in tracking:
-        ys = _expand(frame, item["signal"], where)
-        rs = _expand(frame, item["reference"], where)
-        us = _expand(frame, item["control"], where) if item.get("control") else [None] * len(ys)
-        ss = _expand(frame, item["saturation"], where) if item.get("saturation") else [None] * len(ys)
-        if not len(ys) == len(rs) == len(us) == len(ss):
-            raise ConfigurationError(
-                f"{where}: tracking {item['signal']}: signal, reference, control and saturation sizes differ")
-        window = item.get("steady_state_window", STEADY_STATE_WINDOW)
-        if not (isinstance(window, (int, float)) and 0 < window <= 1):
-            raise ConfigurationError(f"{where}: tracking.steady_state_window must be a fraction in (0, 1], got {window!r}")
-        labels = item.get("labels") or ys
-        display = item.get("units") or [units.get(y, "") for y in ys]
-        if len(labels) != len(ys) or len(display) != len(ys):
-            raise ConfigurationError(f"{where}: tracking {item['signal']}: {len(ys)} signals need as many labels and units")
-        for y, r, u, sat, label, unit in zip(ys, rs, us, ss, labels, display):
-            try:
-                scale = conversion_factor(units.get(y, ""), unit)
-            except UnitError as error:
-                raise ConfigurationError(f"{where}: tracking {y}: {error}") from None
-            signals.append(TrackedSignal(label=label, unit=unit, time=time,
-                                         signal=frame[y].to_numpy() * scale,
-                                         reference=frame[r].to_numpy() * scale,
-                                         control=frame[u].to_numpy() if u else None,
-                                         saturation=frame[sat].to_numpy() if sat else None,
-                                         steady_state_window=float(window)))
-    return signals
-
-
-# -- claims ------------------------------------------------------------------------------------
-
-def _claim_values(side: Any, results: ResultSet, labels: list[str]) -> np.ndarray | float:
-    if isinstance(side, (int, float)) and not isinstance(side, bool):
-        return float(side)
-    case, signal, metric = side["case"], side.get("signal", "max"), side["metric"]
-    table = results[case].metrics[metric]
-    if signal == "max":
-        return float(table.max())
-    if signal == "mean":
-        return float(table.mean())
-    if signal == "all":
-        return table.reindex(labels).to_numpy(dtype=float)
-    return float(table.loc[signal])
-
-
-def _describe(side: Any) -> str:
-    if isinstance(side, (int, float)):
-        return f"{side:g}"
-    return f"{side['case']}[{side.get('signal', 'max')}].{side['metric']}"
-
-
-def evaluate_claims(claims: list[dict[str, Any]], results: ResultSet) -> pd.DataFrame:
-    """Each claim with our left and right values and whether it holds."""
-    rows = []
-    for claim in claims:
-        sides = [claim["lhs"], claim["rhs"]]
-        cases = [s["case"] for s in sides if isinstance(s, dict)]
-        if any(case not in results.results for case in cases):
-            continue  # a case of the claim was not run
-        labels = list(results[cases[0]].metrics.index)
-        lhs = _claim_values(claim["lhs"], results, labels)
-        rhs = _claim_values(claim["rhs"], results, labels)
-        factor = float(claim.get("factor", 1.0))
-        ok = CLAIM_OPS[claim["op"]](lhs, factor * np.asarray(rhs))
-        holds = bool(np.all(ok)) if np.size(ok) else False
-        fmt = lambda v: (", ".join(f"{x:.4g}" for x in np.atleast_1d(v)))  # noqa: E731
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.asarray(lhs, dtype=float) / np.asarray(rhs, dtype=float)
-        rows.append({"claim": claim.get("text", ""),
-                     "test": f"{_describe(claim['lhs'])} {claim['op']} "
-                             + (f"{factor:g} * " if factor != 1.0 else "") + _describe(claim["rhs"]),
-                     "lhs": fmt(lhs), "rhs": fmt(rhs), "ratio": fmt(ratio),
-                     "verdict": "holds" if holds else "fails"})
-    return pd.DataFrame(rows, columns=["claim", "test", "lhs", "rhs", "ratio", "verdict"])
-
-
-# -- running -----------------------------------------------------------------------------------
-
-def _versions() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"python": platform.python_version()}
-    for package in ("robocosim", "numpy", "scipy", "pandas", "fmpy", "pythonfmu"):
-        try:
-            out[package] = version(package)
-        except PackageNotFoundError:
-            out[package] = "not installed"
-    return out
-
-
-def _result(scenario: Scenario, case: Case, system: Any, recording: Recording, backend: str,
-            versions: dict[str, str]) -> Result:
-    frame = recording.frame()
-    where = f"{scenario.path} (case {case.name})"
-    if len(frame) > 0 and scenario.tracking:
-        metrics = metrics_frame(tracked_signals(scenario.tracking, frame, recording.units, where))
-    else:
-        metrics = metrics_frame([])
-    metadata = {
-        "scenario": scenario.name, "case": case.name, "title": case.title,
-        "backend": backend, "algorithm": system.algorithm, "step": system.step,
-        "start_time": system.start_time, "stop_time": system.stop_time,
-        "components": {n: {"model": s.model, "fmu": str(s.fmu) if s.fmu else None, "parameters": s.parameters}
-                       for n, s in system.components.items()},
-        "connections": [str(c) for c in system.connections],
-        "units": recording.units,
-        "text_outputs": recording.text_outputs,
-        "status": "completed" if recording.completed else "failed",
-        "error": recording.error,
-        "recorded_until": float(recording.time[-1]) if len(recording.time) else None,
-        "wall_time_s": recording.wall_time,
-        "versions": versions,
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    }
-    return Result(timeseries=frame, metrics=metrics, metadata=metadata)
-
-
-def run_scenario(name_or_path: str | Path, cases: list[str] | None = None,
-                 assignments: list[str] | None = None, stop_time: float | None = None,
-                 step: float | None = None, backend: str = "fmu", fmu_dir: Path | None = None,
-                 out: Path | None = None, progress: bool = False,
-                 on_case: Callable[[str, Case], None] | None = None) -> ResultSet:
-    """Run a scenario's cases and return their results.
-
-    Parameters
-    ----------
-    name_or_path : str or path
-        A shipped scenario name (``robocosim list``) or a scenario file.
-    cases : list of str, optional
-        Cases to run (default all; cases they carry from are added).
-    assignments : list of str, optional
-        ``"inst.param=value"`` overrides applied to every case.
-    stop_time, step : float, optional
-        Override the experiment's stop time and communication step.
-    backend : {"fmu", "native"}
-    fmu_dir : path, optional
-        FMU directory (see :func:`cosim.export.default_fmu_dir`).
-    out : path, optional
-        Save the results there; also when a case fails (what it recorded is kept).
-    progress : bool
-        Progress bars for long runs.
-    on_case : callable, optional
-        Called with ``(name, case)`` before each case runs.
-
-    Returns
-    -------
-    ResultSet
-
-    Raises
-    ------
-    SimulationError
-        A case stopped early; ``error.result`` is the ResultSet up to and including it.
-    """
-    scenario = load_scenario(name_or_path)
-    parsed = [parse_assignment(a) for a in assignments or []]
-    order = scenario.case_order(cases)
-    versions = _versions()
-    # validate every case before running any, so a typo fails fast
-    systems = {}
-    for name in order:
-        systems[name] = _apply_overrides(scenario.cases[name].system, parsed, stop_time, step, str(scenario.path))
-    validated = {name: system_from_dict(systems[name], f"{scenario.path} (case {name})") for name in order}
-    results: dict[str, Result] = {}
-    metadata = {
-        "title": scenario.title, "source": scenario.source, "description": scenario.description,
-        "paper": {n: scenario.cases[n].paper for n in order},
-        "case_titles": {n: scenario.cases[n].title for n in order},
-        "reported": [n for n in order if scenario.cases[n].report],
-        "report_metrics": scenario.report_metrics,
-        "claims": scenario.claims, "backend": backend, "tracking": scenario.tracking,
-    }
-    result_set = ResultSet(scenario=scenario.name, results=results, metadata=metadata)
-    for name in order:
-        case = scenario.cases[name]
-        system = validated[name]
-        if case.carry:
-            source = results[case.carry_from]
-            data = copy.deepcopy(systems[name])
-            for target, output in case.carry.items():
-                instance, _, parameter = target.partition(".")
-                if output not in source.text_outputs:
-                    raise ConfigurationError(
-                        f"{scenario.path}: case {name} carries {output!r} from {case.carry_from}, "
-                        f"which has no such text output; it has: {', '.join(source.text_outputs) or 'none'}")
-                component = data.setdefault("components", {}).setdefault(instance, {})
-                component.setdefault("parameters", {})[parameter] = source.text_outputs[output]
-            system = system_from_dict(data, f"{scenario.path} (case {name})")
-        if on_case is not None:
-            on_case(name, case)
-        recording = simulate(system, backend=backend, fmu_dir=fmu_dir, progress=progress)
-        results[name] = _result(scenario, case, system, recording, backend, versions)
-        if not recording.completed:
-            if out is not None:
-                result_set.save(out)
-            saved = f"; recorded part saved in {out}" if out is not None else ""
-            raise SimulationError(f"scenario {scenario.name}, case {name}: {recording.error}{saved}",
-                                  result=result_set)
-    if out is not None:
-        result_set.save(out)
-    return result_set
+    return run(*args, **kwargs)

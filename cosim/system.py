@@ -13,6 +13,7 @@ written in TOML::
     parameters = { fv = 0.2, "q0[3]" = 0.01 }
     [components.other]
     fmu = "path/to/Any.fmu"               # ... or any FMI 2.0 co-simulation FMU
+    feedthrough = false                   # optional: its outputs do not depend on its inputs
 
     [connections]
     "plant.q" = "ctl.q"                   # vector shorthand: every element
@@ -21,45 +22,58 @@ written in TOML::
 
 Parameter values may be scalars, vectors (lists) or matrices (lists of lists); a scalar
 given for a vector parameter sets every element. Everything is checked against the
-models' declarations (or the FMU's modelDescription.xml) before anything runs.
+models' declarations (or the FMU's modelDescription.xml) before anything runs, and every
+problem is reported at once, one line each. The objects made here are frozen: a variant
+of a system (another parameter value) is a new, validated system
+(:meth:`SystemDescription.with_parameters`).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
 from plant_models.base import ParameterError, split_scalar_name
 
+from cosim import schema
 from cosim.catalog import get_model
 from cosim.errors import ConfigurationError
 from cosim.fmu_slave import VariableSpec, variable_layout
 
 __all__ = [
     "ComponentSpec", "Connection", "SystemDescription", "component_variables",
-    "load_toml", "system_from_dict", "ALGORITHMS",
+    "load_toml", "system_from_dict", "ALGORITHMS", "SYSTEM_KEYS", "MAX_STEPS", "MAX_RECORDED_VALUES",
 ]
 
-ALGORITHMS = ("gauss-seidel", "jacobi")
+ALGORITHMS = schema.ALGORITHMS
 SYSTEM_KEYS = ("experiment", "components", "connections")
-EXPERIMENT_KEYS = ("step", "stop_time", "start_time", "algorithm")
+#: a run's communication steps, and the values it records, are bounded so that a typo in a
+#: step size cannot exhaust the memory or run for days (2e8 float values are 1.6 GB)
+MAX_STEPS = 100_000_000
+MAX_RECORDED_VALUES = 200_000_000
 
 
-@dataclass
+@dataclass(frozen=True)
 class ComponentSpec:
     """One component instance: a catalogue model or an external FMU, with parameters.
 
-    ``parameters`` maps FMI scalar names (``"Kp[1]"``) to values.
+    ``parameters`` maps FMI scalar names (``"Kp[1]"``) to values. ``interface`` is
+    ``"cs"`` (co-simulation) or ``"me"`` (model exchange, integrated by the master);
+    ``feedthrough`` overrides what the FMU's modelDescription says about whether its
+    outputs depend directly on its inputs (None: as declared).
     """
 
     name: str
     model: str | None = None
     fmu: Path | None = None
-    parameters: dict[str, Any] = field(default_factory=dict)
+    parameters: Mapping[str, Any] = field(default_factory=dict)
+    interface: str = "cs"
+    feedthrough: bool | None = None
 
     @property
     def label(self) -> str:
@@ -77,16 +91,24 @@ class Connection:
         return f"{'.'.join(self.source)} -> {'.'.join(self.target)}"
 
 
-@dataclass
+@dataclass(frozen=True)
 class SystemDescription:
-    """Components, connections and the fixed-step experiment (times in s)."""
+    """Components, connections and the fixed-step experiment (times in s).
 
-    components: dict[str, ComponentSpec]
-    connections: list[Connection]
+    Build it with :func:`system_from_dict`, which validates it; ``solver``, ``rtol``,
+    ``atol`` and ``max_step`` apply to model-exchange components.
+    """
+
+    components: Mapping[str, ComponentSpec]
+    connections: tuple[Connection, ...]
     step: float
     stop_time: float
     start_time: float = 0.0
     algorithm: str = "gauss-seidel"
+    solver: str = "rk4"
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    max_step: float | None = None
     source: str = "<system>"
 
     @property
@@ -98,29 +120,94 @@ class SystemDescription:
         """The FMI variables of component ``instance`` by name."""
         return component_variables(self.components[instance])
 
+    def recorded_columns(self) -> dict[str, str]:
+        """``"<instance>.<variable>"`` of every Real output a run records -> its unit."""
+        columns = {}
+        for name in self.components:
+            for variable, spec in self.variables(name).items():
+                if spec.causality == "output" and spec.type == "Real":
+                    columns[f"{name}.{variable}"] = spec.unit
+        return columns
+
+    def schedule(self) -> Any:
+        """The master's evaluation order (:func:`cosim.ordering.schedule`); raises on an
+        algebraic loop."""
+        from cosim.catalog import get_model
+        from cosim.ordering import feedthrough_of, schedule
+
+        kinds = {n: get_model(s.model).kind for n, s in self.components.items() if s.model}
+        feedthrough = {n: feedthrough_of(s) for n, s in self.components.items()}
+        return schedule(list(self.components), kinds, feedthrough,
+                        [(c.source, c.target) for c in self.connections], self.algorithm)
+
     def validate(self) -> "SystemDescription":
-        """Check the experiment, every parameter and every connection; return self."""
-        _check_experiment(self)
+        """Check the experiment, every parameter and every connection; return self.
+
+        Every problem is collected and reported in one :class:`ConfigurationError`.
+        """
+        problems: list[str] = []
+        _check_experiment(self, problems)
         for spec in self.components.values():
-            _check_parameters(spec, self.source)
-        _check_connections(self)
+            _check_component(spec, self.source, problems)
+        _check_connections(self, problems)
+        if not problems:
+            _check_size(self, problems)
+        if not problems:
+            try:
+                self.schedule()
+            except ConfigurationError as error:
+                problems.append(f"{self.source}: {error}")
+        if problems:
+            raise ConfigurationError.from_problems(list(dict.fromkeys(problems)))
         return self
+
+    def with_parameters(self, values: Mapping[str, Mapping[str, Any]]) -> "SystemDescription":
+        """A validated copy with ``{instance: {parameter: value}}`` applied (base names,
+        vectors and elements as in a system file)."""
+        components = dict(self.components)
+        problems: list[str] = []
+        for instance, parameters in values.items():
+            if instance not in components:
+                problems.append(f"{self.source}: no component {instance!r}; components: {', '.join(components)}")
+                continue
+            spec = components[instance]
+            flat = _flatten_parameters(instance, dict(parameters), component_variables(spec), self.source, problems)
+            components[instance] = dataclasses.replace(spec, parameters={**spec.parameters, **flat})
+        if problems:
+            raise ConfigurationError.from_problems(problems)
+        return dataclasses.replace(self, components=components).validate()
+
+    def with_experiment(self, **values: Any) -> "SystemDescription":
+        """A validated copy with experiment settings replaced (``stop_time=2.0`` ...)."""
+        return dataclasses.replace(self, **{k: v for k, v in values.items() if v is not None}).validate()
 
 
 def component_variables(spec: ComponentSpec) -> dict[str, VariableSpec]:
     """FMI variables of a component, from the catalogue or the FMU's modelDescription."""
     if spec.model is not None:
-        return {v.name: v for v in variable_layout(get_model(spec.model))}
+        return _catalogue_variables(spec.model)
     return _fmu_variables(spec.fmu)
+
+
+_VARIABLES: dict[str, dict[str, VariableSpec]] = {}
+
+
+def _catalogue_variables(model: str) -> dict[str, VariableSpec]:
+    if model not in _VARIABLES:
+        _VARIABLES[model] = {v.name: v for v in variable_layout(get_model(model))}
+    return _VARIABLES[model]
 
 
 def _fmu_variables(path: Path | None) -> dict[str, VariableSpec]:
     from fmpy import read_model_description
 
+    if path is None or not Path(path).exists():
+        raise ConfigurationError(f"FMU {path} does not exist")
     try:
         description = read_model_description(str(path))
-    except Exception as error:
-        raise ConfigurationError(f"cannot read FMU {path}: {error}") from None
+    except Exception as error:  # fmpy raises anything from BadZipFile to lxml errors
+        first = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise ConfigurationError(f"cannot read FMU {path}: {first}") from None
     if description.coSimulation is None:
         raise ConfigurationError(f"{path} is not a co-simulation FMU")
     result = {}
@@ -139,76 +226,134 @@ def _fmu_variables(path: Path | None) -> dict[str, VariableSpec]:
     return result
 
 
-# -- checks ----------------------------------------------------------------------------------
+# -- checks (each appends one line per problem) ----------------------------------------------
 
-def _check_experiment(system: SystemDescription) -> None:
+def _check_experiment(system: SystemDescription, problems: list[str]) -> None:
     where = system.source
+    bad = False
     for key in ("step", "stop_time", "start_time"):
         value = getattr(system, key)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ConfigurationError(f"{where}: experiment.{key} must be a finite number, got {value!r}")
+            problems.append(f"{where}: experiment.{key} must be a finite number, got {value!r}")
+            bad = True
+    if bad:
+        return
     if system.step <= 0:
-        raise ConfigurationError(f"{where}: experiment.step must be positive, got {system.step:g}")
+        problems.append(f"{where}: experiment.step must be positive, got {system.step:g}")
+        return
     span = system.stop_time - system.start_time
     if span <= 0:
-        raise ConfigurationError(
+        problems.append(
             f"{where}: stop time {system.stop_time:g} s must be after start time {system.start_time:g} s")
+        return
     ratio = span / system.step
-    if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
-        raise ConfigurationError(
+    if ratio > MAX_STEPS:
+        problems.append(
+            f"{where}: {span:g} s at a step of {system.step:g} s is {ratio:.3g} steps; "
+            f"at most {MAX_STEPS:.0e} are allowed (use a larger step or a shorter run)")
+    elif abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
+        problems.append(
             f"{where}: step {system.step:g} s does not fit the stop time: {span:g} s / {system.step:g} s "
             f"= {ratio:.6g} steps, not a whole number")
     if system.algorithm not in ALGORITHMS:
-        raise ConfigurationError(
-            f"{where}: unknown algorithm {system.algorithm!r}; valid: {', '.join(ALGORITHMS)}")
+        problems.append(f"{where}: unknown algorithm {system.algorithm!r}; valid: {', '.join(ALGORITHMS)}")
+    if system.solver not in schema.SOLVERS:
+        problems.append(f"{where}: unknown solver {system.solver!r}; valid: {', '.join(schema.SOLVERS)}")
+    for key in ("rtol", "atol", "max_step"):
+        value = getattr(system, key)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            problems.append(f"{where}: experiment.{key} must be a positive number, got {value!r}")
     if not system.components:
-        raise ConfigurationError(f"{where}: no components")
+        problems.append(f"{where}: no components")
 
 
-def _check_parameters(spec: ComponentSpec, where: str) -> None:
-    variables = component_variables(spec)
+def _check_component(spec: ComponentSpec, where: str, problems: list[str]) -> None:
+    try:
+        variables = component_variables(spec)
+    except ConfigurationError as error:
+        problems.append(f"{where}: {spec.name}: {error}")
+        return
     parameters = {n: v for n, v in variables.items() if v.causality == "parameter"}
     for name in spec.parameters:
         if name not in parameters:
             valid = sorted({v.owner for v in parameters.values()})
-            raise ConfigurationError(
+            problems.append(
                 f"{where}: {spec.name} ({spec.label}) has no parameter {name!r}; "
                 f"valid: {', '.join(valid) or 'none'}")
+            return
     if spec.model is not None:
+        model_class = get_model(spec.model)
         try:
-            get_model(spec.model).from_scalars(spec.parameters)
+            model_class.from_scalars(dict(spec.parameters))
         except ParameterError as error:
-            raise ConfigurationError(f"{where}: {spec.name}: {error}") from None
+            problems.append(f"{where}: {spec.name}: {error}")
+        if spec.interface == "me" and model_class.kind != "plant":
+            problems.append(
+                f"{where}: {spec.name}: interface = \"me\" needs a plant; {spec.model} is a {model_class.kind} "
+                "(controllers, references and sources run as co-simulation)")
+    if spec.interface not in schema.INTERFACES:
+        problems.append(f"{where}: {spec.name}: unknown interface {spec.interface!r}; valid: cs, me")
 
 
-def _check_connections(system: SystemDescription) -> None:
+def _check_connections(system: SystemDescription, problems: list[str]) -> None:
     where = system.source
     driven: dict[tuple[str, str], Connection] = {}
+    told: set[tuple[str, str, str]] = set()  # (instance, port, problem): a vector's elements once
     for connection in system.connections:
+        ok = True
         for end, role in ((connection.source, "output"), (connection.target, "input")):
             instance, variable = end
             if instance not in system.components:
-                raise ConfigurationError(
+                problems.append(
                     f"{where}: connection {connection}: no component {instance!r}; "
                     f"components: {', '.join(system.components)}")
-            variables = system.variables(instance)
+                ok = False
+                continue
+            try:
+                variables = system.variables(instance)
+            except ConfigurationError:
+                ok = False  # reported with the component
+                continue
             if variable not in variables:
-                raise ConfigurationError(
-                    f"{where}: connection {connection}: {instance} has no variable {variable!r}")
+                problems.append(f"{where}: connection {connection}: {instance} has no variable {variable!r}")
+                ok = False
+                continue
             spec = variables[variable]
+            key = (instance, spec.owner, role)
+            if spec.causality != role or spec.type != "Real":
+                ok = False
+                if key in told:
+                    continue
+                told.add(key)
             if spec.causality != role:
-                raise ConfigurationError(
+                problems.append(
                     f"{where}: connection {connection}: {instance}.{variable} is {_article(spec.causality)} "
                     f"{spec.causality}, not {_article(role)} {role}")
-            if spec.type != "Real":
-                raise ConfigurationError(
+                ok = False
+            elif spec.type != "Real":
+                problems.append(
                     f"{where}: connection {connection}: only Real variables can be connected "
                     f"({instance}.{variable} is {spec.type})")
-        if connection.target in driven:
-            raise ConfigurationError(
+                ok = False
+        if ok and connection.target in driven:
+            problems.append(
                 f"{where}: input {'.'.join(connection.target)} is connected twice: "
                 f"from {'.'.join(driven[connection.target].source)} and {'.'.join(connection.source)}")
-        driven[connection.target] = connection
+        driven.setdefault(connection.target, connection)
+
+
+def _check_size(system: SystemDescription, problems: list[str]) -> None:
+    rows = system.steps + 1
+    try:
+        columns = len(system.recorded_columns())
+    except ConfigurationError:
+        return
+    if rows * columns > MAX_RECORDED_VALUES:
+        gigabytes = rows * columns * 8 / 1e9
+        problems.append(
+            f"{system.source}: {rows:.3g} communication points x {columns} outputs would record "
+            f"{gigabytes:.3g} GB; at most {MAX_RECORDED_VALUES * 8 / 1e9:g} GB are allowed "
+            "(use a larger step or a shorter run)")
 
 
 def _article(word: str) -> str:
@@ -219,21 +364,30 @@ def _article(word: str) -> str:
 
 def load_toml(path: Path) -> dict[str, Any]:
     """Read a TOML file; a syntax error becomes a one-line error naming file and line."""
+    path = Path(path)
     try:
-        with open(path, "rb") as file:
-            return tomllib.load(file)
+        raw = path.read_bytes()
+    except IsADirectoryError:
+        raise ConfigurationError(f"{path} is a directory, not a TOML file") from None
+    except OSError as error:
+        raise ConfigurationError(f"cannot read {path}: {error.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        line = raw[: error.start].count(b"\n") + 1
+        raise ConfigurationError(f"{path}: not a UTF-8 text file (byte {error.start + 1}, line {line})") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         hint = ""
         if "Cannot overwrite a value" in str(error):
             hint = ("; a key can appear only once in a table -- to feed several inputs from one output "
                     'write "plant.q" = ["ctl.q", "obs.q"]')
         raise ConfigurationError(f"{path}: malformed TOML: {error}{hint}") from None
-    except OSError as error:
-        raise ConfigurationError(f"cannot read {path}: {error.strerror}") from None
 
 
 def _flatten_parameters(instance: str, values: dict[str, Any], variables: dict[str, VariableSpec],
-                        where: str) -> dict[str, Any]:
+                        where: str, problems: list[str]) -> dict[str, Any]:
     """Expand base-name, vector and matrix values to FMI scalar names."""
     parameters = [n for n, v in variables.items() if v.causality == "parameter"]
     elements: dict[str, list[str]] = {}
@@ -245,99 +399,137 @@ def _flatten_parameters(instance: str, values: dict[str, Any], variables: dict[s
         elements.setdefault(base, []).append(name)
     flat: dict[str, Any] = {}
     for key, value in values.items():
-        if key in variables and variables[key].causality == "parameter" and not isinstance(value, list):
+        if isinstance(value, dict):
+            problems.append(f"{where}: {instance}.{key}: a parameter value cannot be a table, got {value!r}")
+        elif key in variables and variables[key].causality == "parameter" and not isinstance(value, list):
             flat[key] = value
         elif key in elements:
             names = elements[key]
             if isinstance(value, list):
-                array = np.array(value, dtype=object)
-                if array.size != len(names):
-                    raise ConfigurationError(
+                try:
+                    array = np.array(value, dtype=object)
+                except ValueError:  # ragged nesting
+                    problems.append(f"{where}: {instance}.{key}: rows of different lengths: {value!r}")
+                    continue
+                if array.size != len(names) or any(isinstance(v, list) for v in array.ravel()):
+                    problems.append(
                         f"{where}: {instance}.{key} has {len(names)} elements, got {array.size} values")
+                    continue
+                dimensions = names[0].count(",") + 1 if "[" in names[0] else 1
+                if array.ndim != dimensions:
+                    kind = {1: "a vector", 2: "a matrix"}.get(dimensions, f"a {dimensions}-d array")
+                    problems.append(f"{where}: {instance}.{key} is {kind}, got a {array.ndim}-d array {value!r}")
+                    continue
                 flat.update(zip(names, (v.item() if isinstance(v, np.generic) else v for v in array.ravel())))
             else:
                 flat.update((name, value) for name in names)
         else:
-            raise ConfigurationError(
-                f"{where}: {instance} has no parameter {key!r}; valid: {', '.join(elements) or 'none'}")
+            import difflib
+
+            near = difflib.get_close_matches(key, list(elements), n=1)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            problems.append(
+                f"{where}: {instance} has no parameter {key!r}{hint}; valid: {', '.join(elements) or 'none'}")
     return flat
 
 
-def _expand_end(text: str, system_components: dict[str, ComponentSpec], where: str,
-                cache: dict[str, dict[str, VariableSpec]]) -> list[tuple[str, str]]:
+def _expand_end(text: str, components: Mapping[str, ComponentSpec], where: str,
+                problems: list[str], broken: set[str]) -> list[tuple[str, str]] | None:
     instance, dot, variable = text.strip().partition(".")
     if not dot or not variable:
-        raise ConfigurationError(f"{where}: connection end {text!r} must be 'instance.variable'")
-    if instance not in system_components:
-        raise ConfigurationError(
+        problems.append(f"{where}: connection end {text!r} must be 'instance.variable'")
+        return None
+    if instance in broken:
+        return None  # its own problem is reported
+    if instance not in components:
+        problems.append(
             f"{where}: connection end {text!r}: no component {instance!r}; "
-            f"components: {', '.join(system_components)}")
-    if instance not in cache:
-        cache[instance] = component_variables(system_components[instance])
-    variables = cache[instance]
+            f"components: {', '.join(components)}")
+        return None
+    try:
+        variables = component_variables(components[instance])
+    except ConfigurationError:
+        return None  # reported with the component
     if variable in variables:
         return [(instance, variable)]
     elements = [name for name in variables if name.startswith(variable + "[")]
     if not elements:
         ports = sorted({v.owner for v in variables.values() if v.causality in ("input", "output")})
-        raise ConfigurationError(
+        problems.append(
             f"{where}: connection end {text!r}: {instance} has no variable {variable!r}; "
             f"inputs and outputs: {', '.join(ports)}")
+        return None
     return [(instance, name) for name in elements]
 
 
-def system_from_dict(data: dict[str, Any], source: str = "<system>") -> SystemDescription:
-    """Build and validate a :class:`SystemDescription` from parsed TOML."""
-    unknown = set(data) - set(SYSTEM_KEYS)
-    if unknown:
-        raise ConfigurationError(
-            f"{source}: unknown key(s) {', '.join(sorted(unknown))}; valid: {', '.join(SYSTEM_KEYS)}")
-    experiment = dict(data.get("experiment", {}))
-    bad = set(experiment) - set(EXPERIMENT_KEYS)
-    if bad:
-        raise ConfigurationError(
-            f"{source}: unknown experiment key(s) {', '.join(sorted(bad))}; valid: {', '.join(EXPERIMENT_KEYS)}")
+def _resolve_fmu(text: str, source: str) -> Path:
+    fmu = Path(text).expanduser()
+    if not fmu.is_absolute() and source and not source.startswith("<"):
+        fmu = Path(source.split(" (case ")[0]).parent / fmu
+    return fmu
+
+
+def system_from_dict(data: Mapping[str, Any], source: str = "<system>") -> SystemDescription:
+    """Build and validate a :class:`SystemDescription` from parsed TOML.
+
+    Raises
+    ------
+    ConfigurationError
+        With one line per problem found, all at once.
+    """
+    table = schema.parse(schema.SystemTable, dict(data), source)
+    return system_from_table(table, source)
+
+
+def system_from_table(table: schema.SystemTable, source: str) -> SystemDescription:
+    """The validated system of a parsed system table (see :mod:`cosim.schema`)."""
+    problems: list[str] = []
+    experiment = table.experiment
     for key in ("step", "stop_time"):
-        if key not in experiment:
-            raise ConfigurationError(f"{source}: experiment.{key} is missing")
+        if getattr(experiment, key) is None:
+            problems.append(f"{source}: experiment.{key} is missing")
     components: dict[str, ComponentSpec] = {}
-    for name, table in data.get("components", {}).items():
-        if not isinstance(table, dict):
-            raise ConfigurationError(f"{source}: components.{name} must be a table")
-        bad = set(table) - {"model", "fmu", "parameters"}
-        if bad:
-            raise ConfigurationError(
-                f"{source}: components.{name}: unknown key(s) {', '.join(sorted(bad))}; "
-                "valid: model, fmu, parameters")
-        if ("model" in table) == ("fmu" in table):
-            raise ConfigurationError(f"{source}: components.{name} needs exactly one of 'model' or 'fmu'")
-        spec = ComponentSpec(name=name, model=table.get("model"))
-        if "fmu" in table:
-            fmu = Path(table["fmu"])
-            if not fmu.is_absolute() and source and not source.startswith("<"):
-                fmu = Path(source).parent / fmu
-            spec.fmu = fmu
-        if spec.model is not None:
-            get_model(spec.model)  # unknown model -> ConfigurationError listing the known ones
-        spec.parameters = _flatten_parameters(name, dict(table.get("parameters", {})),
-                                              component_variables(spec), source)
-        components[name] = spec
+    for name, entry in table.components.items():
+        if "." in name or "[" in name or not name:
+            problems.append(f"{source}: component name {name!r} must not be empty or contain '.' or '['")
+            continue
+        if (entry.model is None) == (entry.fmu is None):
+            problems.append(f"{source}: components.{name} needs exactly one of 'model' or 'fmu'")
+            continue
+        spec = ComponentSpec(name=name, model=entry.model,
+                             fmu=_resolve_fmu(entry.fmu, source) if entry.fmu is not None else None,
+                             interface=entry.interface or "cs", feedthrough=entry.feedthrough)
+        try:
+            if spec.model is not None:
+                get_model(spec.model)  # unknown model -> ConfigurationError listing the known ones
+            variables = component_variables(spec)
+        except ConfigurationError as error:
+            problems.append(f"{source}: components.{name}: {error}")
+            continue
+        flat = _flatten_parameters(name, dict(entry.parameters), variables, source, problems)
+        components[name] = dataclasses.replace(spec, parameters=flat)
     connections: list[Connection] = []
-    cache: dict[str, dict[str, VariableSpec]] = {}
-    for src_text, targets in data.get("connections", {}).items():
+    for src_text, targets in table.connections.items():
         for dst_text in targets if isinstance(targets, list) else [targets]:
-            if not isinstance(dst_text, str):
-                raise ConfigurationError(f"{source}: connection {src_text!r}: target must be a string")
-            sources = _expand_end(src_text, components, source, cache)
-            destinations = _expand_end(dst_text, components, source, cache)
+            broken = set(table.components) - set(components)
+            sources = _expand_end(src_text, components, source, problems, broken)
+            destinations = _expand_end(dst_text, components, source, problems, broken)
+            if sources is None or destinations is None:
+                continue
             if len(sources) != len(destinations):
-                raise ConfigurationError(
+                problems.append(
                     f"{source}: connection {src_text} -> {dst_text}: {len(sources)} outputs "
                     f"but {len(destinations)} inputs")
+                continue
             connections.extend(Connection(s, d) for s, d in zip(sources, destinations))
+    if problems:
+        raise ConfigurationError.from_problems(list(dict.fromkeys(problems)))
     system = SystemDescription(
-        components=components, connections=connections,
-        step=experiment["step"], stop_time=experiment["stop_time"],
-        start_time=experiment.get("start_time", 0.0),
-        algorithm=experiment.get("algorithm", "gauss-seidel"), source=source)
+        components=components, connections=tuple(connections),
+        step=experiment.step, stop_time=experiment.stop_time,
+        start_time=experiment.start_time if experiment.start_time is not None else 0.0,
+        algorithm=experiment.algorithm or "gauss-seidel", solver=experiment.solver or "rk4",
+        rtol=experiment.rtol if experiment.rtol is not None else 1e-8,
+        atol=experiment.atol if experiment.atol is not None else 1e-10,
+        max_step=experiment.max_step, source=source)
     return system.validate()

@@ -380,7 +380,7 @@ class Model:
 INTEGRATION_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("integrator", "rk4", "", "fixed-step method: 'rk4' or 'trapezoidal' (Tustin)",
               group="numerical"),
-    Parameter("substeps", 1, "", "integration steps per communication step", min=1,
+    Parameter("substeps", 1, "", "integration steps per communication step", min=1, max=100_000,
               group="numerical"),
 )
 

@@ -55,7 +55,7 @@ def test_seed004_simulation_1_runs_in_ecos(ecospy, fmu_dir):
         sim.terminate()
     error = np.abs(q_ref - q) * [180 / math.pi, 180 / math.pi, 1000]
     assert error.max() < 1e-3  # deg, deg, mm
-    data = load_scenario("seed004_scara").cases["sim1"].system
+    data = load_scenario("seed004_scara").cases["sim1"].data
     data["experiment"]["stop_time"] = 3.0
     ours = simulate(system_from_dict(data), backend="native")
     ours_q = ours.values[:, [ours.columns.index(f"plant.q[{i}]") for i in (1, 2, 3)]]

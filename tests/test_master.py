@@ -98,7 +98,7 @@ def test_sampled_closed_loop_matches_exact_discretisation(backend, algorithm, fm
 
 def test_fmu_backend_reproduces_native(fmu_dir):
     scenario = load_scenario("seed004_scara")
-    data = scenario.cases["sim2"].system
+    data = scenario.cases["sim2"].data
     data["experiment"]["stop_time"] = 2.0
     system = system_from_dict(data)
     native = simulate(system, backend="native")

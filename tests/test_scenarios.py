@@ -13,7 +13,7 @@ def test_every_case_of_every_scenario_validates(name):
     scenario = load_scenario(name)
     assert scenario.title and scenario.source and scenario.tracking
     for case in scenario.case_order():
-        system = system_from_dict(scenario.cases[case].system, f"{name}/{case}")
+        system = system_from_dict(scenario.cases[case].data, f"{name}/{case}")
         assert system.steps > 0
 
 

@@ -22,7 +22,8 @@ from cosim.errors import ConfigurationError, SimulationError
 from cosim.master import simulate
 from cosim.metrics import METRIC_COLUMNS
 from cosim.results import PaperFigure, Result, ResultSet
-from cosim.scenario import evaluate_claims, load_scenario
+from cosim.claims import ClaimSide, evaluate_claims
+from cosim.scenario import load_scenario
 from cosim.system import system_from_dict
 from plant_models.base import ParameterError
 from plant_models.continuum import Continuum
@@ -38,7 +39,7 @@ WEAK_RATIO = 0.002      # our sensitivity study
 
 
 def case_system(scenario: str, case: str, stop_time: float) -> dict:
-    data = copy.deepcopy(load_scenario(scenario).cases[case].system)
+    data = copy.deepcopy(load_scenario(scenario).cases[case].data)
     data["experiment"]["stop_time"] = stop_time
     return data
 
@@ -79,7 +80,7 @@ def test_noise_is_reproducible_through_the_scenario_runner(fmu_dir):
     run = lambda *a: robocosim.run("seed001_continuum", cases=["bsc_noise"], stop_time=0.3,  # noqa: E731
                                    assignments=list(a), fmu_dir=fmu_dir)["bsc_noise"].timeseries
     first, second, other = run(), run(), run("dist.seed=24341")
-    assert load_scenario("seed001_continuum").cases["bsc_noise"].system["components"]["dist"]["parameters"]["seed"] == 23341
+    assert load_scenario("seed001_continuum").cases["bsc_noise"].data["components"]["dist"]["parameters"]["seed"] == 23341
     pd.testing.assert_frame_equal(first, second, check_exact=True)
     noise = [f"dist.tau_dist[{i}]" for i in range(1, 7)]
     assert np.abs(first[noise].to_numpy() - other[noise].to_numpy()).min(axis=0).max() > 0
@@ -198,9 +199,9 @@ def test_the_scenarios_share_target_model_error_and_noise():
     for scenario in SCENARIOS:
         loaded = load_scenario(scenario)
         for name, case in loaded.cases.items():
-            system = system_from_dict(case.system)
+            system = system_from_dict(case.data)
             assert system.step <= 1e-3 and system.stop_time == 6.0
-            components = case.system["components"]
+            components = case.data["components"]
             np.testing.assert_array_equal(components["ref"]["parameters"]["q1"], TARGET)
             np.testing.assert_array_equal(components["ref"]["parameters"]["q0"], HOME)
             np.testing.assert_array_equal(components["plant"]["parameters"]["q0"], HOME)
@@ -229,14 +230,14 @@ def test_the_noise_power_is_40_percent_of_the_generalized_force_power():
     sample variance power/Ts = 0.4 x the mean square of that channel's force F_coeff(q) F
     in the undisturbed exact-model BSC run of the scenario (over the held commands)."""
     loaded = load_scenario("seed001_continuum")
-    result = simulate(system_from_dict(loaded.cases["bsc"].system), backend="native")
+    result = simulate(system_from_dict(loaded.cases["bsc"].data), backend="native")
     assert result.completed, result.error
     frame = result.frame()
     q = frame[Q].to_numpy()[:-1]
     forces = frame[[f"ctl.F[{i}]" for i in range(1, 7)]].to_numpy()[:-1]
     plant = Continuum()
     generalized = np.array([plant.actuator_matrix(qk) @ fk for qk, fk in zip(q, forces)])
-    noise = loaded.cases["bsc_noise"].system["components"]["dist"]["parameters"]
+    noise = loaded.cases["bsc_noise"].data["components"]["dist"]["parameters"]
     expected = NOISE_RATIO * np.mean(generalized**2, axis=0) * noise["Ts"]
     np.testing.assert_allclose(noise["power"], expected, rtol=5e-4)  # four significant digits
 
@@ -282,8 +283,8 @@ def test_000_steady_state_figure_is_five_percent_of_the_step():
         figures = loaded.cases[name].paper
         values = [PaperFigure.parse(figures[label]["steady_state_error"]).value for label in LABELS]
         np.testing.assert_allclose(values, 0.05 * step, rtol=1e-4)
-    bounds = {(c["lhs"]["signal"], c["op"]): c["rhs"] for c in loaded.claims
-              if c["lhs"].get("metric") == "steady_state_error"}
+    bounds = {(c.lhs.signal, c.op): c.rhs for c in loaded.claims
+              if isinstance(c.lhs, ClaimSide) and c.lhs.metric == "steady_state_error"}
     assert len(bounds) == 12
     for label, size in zip(LABELS, step):
         assert bounds[(label, "<")] == pytest.approx(0.005 * size, rel=1e-4)

@@ -23,7 +23,8 @@ from cosim.export import fmu_path
 from cosim.master import simulate
 from cosim.metrics import METRIC_COLUMNS
 from cosim.results import PaperFigure, Result, ResultSet
-from cosim.scenario import evaluate_claims, load_scenario
+from cosim.claims import ClaimSide, evaluate_claims
+from cosim.scenario import load_scenario
 from cosim.system import ComponentSpec, component_variables, system_from_dict
 
 TABLES = ("seed003_table5_1", "seed003_table5_2", "seed003_table5_3", "seed003_table5_5")
@@ -32,7 +33,7 @@ JOINTS = ("joint 1", "joint 2", "joint 3")
 
 def case_system(scenario: str, case: str, stop_time: float, **parameters: dict) -> dict:
     """A case's system description with a shorter run and some parameters changed."""
-    data = copy.deepcopy(load_scenario(scenario).cases[case].system)
+    data = copy.deepcopy(load_scenario(scenario).cases[case].data)
     data["experiment"]["stop_time"] = stop_time
     for instance, values in parameters.items():
         data["components"][instance].setdefault("parameters", {}).update(values)
@@ -235,12 +236,11 @@ def test_claims_hold_on_the_thesis_own_numbers(scenario):
     paper = paper_results(scenario)
 
     def printed(side: object) -> bool:
-        if not isinstance(side, dict):
+        if not isinstance(side, ClaimSide):
             return True
-        case = side["case"]
-        return case in paper.results and not paper[case].metrics[side["metric"]].isna().any()
+        return side.case in paper.results and not paper[side.case].metrics[side.metric].isna().any()
 
-    checkable = [c for c in loaded.claims if printed(c["lhs"]) and printed(c["rhs"])]
+    checkable = [c for c in loaded.claims if printed(c.lhs) and printed(c.rhs)]
     assert len(checkable) >= 4
     verdicts = evaluate_claims(checkable, paper)
     assert len(verdicts) == len(checkable)
@@ -253,11 +253,11 @@ def test_scenarios_use_the_chapter_5_setup(scenario):
     """Plant parameters of ch. 5, 0.1 ms integration in every case, the thesis' figures
     for every reported case of the thesis' own experiments, |max| as a non-negative figure."""
     loaded = load_scenario(scenario)
-    assert loaded.report_metrics == ["mean_error", "mean_abs_error", "rms_error", "max_abs_error",
-                                     "control_peak", "control_variation", "saturation_pct"]
-    assert loaded.tracking[0]["saturation"] == "plant.saturated"
+    assert list(loaded.report_metrics) == ["mean_error", "mean_abs_error", "rms_error", "max_abs_error",
+                                           "control_peak", "control_variation", "saturation_pct"]
+    assert loaded.tracking[0].saturation == "plant.saturated"
     for name, case in loaded.cases.items():
-        system = system_from_dict(case.system)
+        system = system_from_dict(case.data)
         plant = system.components["plant"]
         assert plant.model == "revolute"
         p = plant.parameters

@@ -37,7 +37,7 @@ def test_adaptation_is_what_helps(results):
 
 
 def test_fmu_reproduces_native_with_the_compensator(fmu_dir):
-    data = robocosim.load_scenario("seed004_scara").cases["sim3"].system
+    data = robocosim.load_scenario("seed004_scara").cases["sim3"].data
     data["experiment"]["stop_time"] = 3.0
     system = system_from_dict(data)
     native = simulate(system, backend="native")

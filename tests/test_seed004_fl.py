@@ -32,7 +32,7 @@ def test_paper_comparison_and_claims_hold(results):
 def test_exact_model_error_obeys_the_designed_linear_dynamics(fmu_dir):
     """With the exact model, e'' + Kd e' + Kp e = 0 (up to the zero-order hold): from an
     initial error e0 the response is the closed form of that second-order system."""
-    data = robocosim.load_scenario("seed004_scara").cases["sim1"].system
+    data = robocosim.load_scenario("seed004_scara").cases["sim1"].data
     data["components"]["ref"]["parameters"] = {"profile": "step", "q0": [0.01, 0.01, 0.001], "q1": [0.01, 0.01, 0.001]}
     data["experiment"].update(step=1e-4, stop_time=1.0)
     from cosim.master import simulate
