@@ -1,0 +1,285 @@
+"""One SSP, several engines: run an .ssp in libcosim, ecos, fmpy or our master and get its trajectories.
+
+Each runner takes an ``.ssp`` file, the experiment (step, number of steps) and the signals to
+record (``"instance.variable"``) and returns a :class:`Trajectories`: times ``t_k = k h``,
+``k = 0 .. n``, and one column per signal, so that engines compare row by row. Runners
+import their engine lazily; ``available(name)`` says whether an engine can run here.
+
+Used by ``tests/test_engines.py`` and ``benchmarks/bench_ssp_engines.py``. The pythonfmu
+FMUs these engines load run in this process and import this process's ``plant_models`` /
+``controller_models`` (docs/ssp.md).
+"""
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import time
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+ENGINES = ("robocosim", "libcosim", "ecos", "ecos-cli", "fmpy")
+
+
+@dataclass
+class Trajectories:
+    """Recorded signals of one run: ``values[k, j]`` is ``signals[j]`` at ``time[k]``."""
+
+    time: np.ndarray
+    signals: list[str]
+    values: np.ndarray
+    wall_time: float  # seconds for set-up, initialisation and the steps
+
+    def __getitem__(self, signal: str) -> np.ndarray:
+        return self.values[:, self.signals.index(signal)]
+
+
+def available(engine: str) -> str | None:
+    """None if ``engine`` can run here, else why not."""
+    try:
+        if engine == "libcosim":
+            import libcosimpy.CosimExecution  # noqa: F401
+        elif engine in ("ecos", "ecos-cli"):
+            import ecospy  # noqa: F401
+            if engine == "ecos-cli" and not _libpython().is_file():
+                return f"no shared libpython at {_libpython()}"
+        elif engine == "fmpy":
+            import fmpy.ssp.simulation  # noqa: F401
+    except (ImportError, OSError) as error:  # OSError: ecospy's libecosc.so needs libtbb12
+        return f"{engine} not usable here: {error}"
+    return None
+
+
+# -- our master --------------------------------------------------------------------------------
+
+def run_robocosim(ssp: Path, step: float, steps: int, signals: list[str], algorithm: str = "jacobi",
+                  extract_dir: Path | None = None) -> Trajectories:
+    """Our master on the SSP as :func:`cosim.ssp.read_ssp` reads it."""
+    from cosim.master import simulate
+    from cosim.ssp import read_ssp
+
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="robocosim_ssp_") as tmp:
+        system = read_ssp(ssp, Path(extract_dir or tmp) / "ssp").description(
+            step=step, stop_time=steps * step, start_time=0.0, algorithm=algorithm)
+        recording = simulate(system)
+    if recording.error:
+        raise RuntimeError(recording.error)
+    columns = [recording.columns.index(s) for s in signals]
+    return Trajectories(recording.time, signals, recording.values[:, columns], time.perf_counter() - started)
+
+
+# -- libcosim (libcosimpy) ----------------------------------------------------------------------
+
+def run_libcosim(ssp: Path, step: float, steps: int, signals: list[str], use_ssp_step: bool = True) -> Trajectories:
+    """libcosim's fixed-step algorithm via libcosimpy ``CosimExecution.from_ssp_file``.
+
+    With ``use_ssp_step`` the step comes from the SSP's ``osp:FixedStepAlgorithm``
+    annotation (and is checked against ``step``), else it is passed in nanoseconds.
+    """
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="libcosim_ssp_") as tmp:
+        with zipfile.ZipFile(ssp) as archive:
+            archive.extractall(tmp)  # libcosimpy takes the unpacked SSP's directory
+        step_ns = round(step * 1e9)
+        execution = (CosimExecution.from_ssp_file(tmp) if use_ssp_step
+                     else CosimExecution.from_ssp_file(tmp, step_ns))
+        index = {_text(i.name): i.index for i in execution.slave_infos()}
+        observer = CosimObserver.create_time_series(buffer_size=steps + 10)
+        execution.add_observer(observer)
+        references = {}
+        for signal in signals:
+            instance, variable = signal.split(".", 1)
+            by_name = {_text(v.name): v.reference for v in execution.slave_variables(index[instance])}
+            references[signal] = (index[instance], by_name[variable])
+            observer.start_time_series(index[instance], by_name[variable], CosimVariableType.REAL)
+        execution.step(steps)
+        wall = time.perf_counter() - started
+        values = np.full((steps + 1, len(signals)), np.nan)
+        times = np.full(steps + 1, np.nan)
+        for j, signal in enumerate(signals):
+            # libcosimpy 0.0.6 trims the samples it returns by the number of zero step numbers,
+            # so a request that includes step 0 loses its last sample: ask for step 0 alone
+            # (with one spare slot) and for steps 1..n apart
+            for first, count in ((0, 2), (1, steps)):
+                sample_times, sample_steps, samples = observer.time_series_real_samples(
+                    *references[signal], first, count)
+                at = np.asarray(sample_steps, dtype=int)
+                values[at, j] = samples
+                times[at] = np.asarray(sample_times, dtype=float) * 1e-9
+        if np.isnan(values).any() or not np.allclose(times, np.arange(steps + 1) * step, rtol=0, atol=1e-12):
+            raise RuntimeError(f"libcosim did not record t_0 .. t_n at h = {step}")
+        execution.stop()
+        del execution
+    return Trajectories(times, signals, values, wall)
+
+
+def _text(value: bytes | str) -> str:
+    return value.decode() if isinstance(value, bytes) else value
+
+
+# -- ecos (ecospy, and its command-line tool) ----------------------------------------------------
+
+def run_ecos(ssp: Path, step: float, steps: int, signals: list[str], parameter_set: str = "robocosim") -> Trajectories:
+    """ecos via ecospy ``EcosSimulation(ssp_path=..., step_size=h)``, parameter set applied by name."""
+    import ecospy
+
+    started = time.perf_counter()
+    values = np.zeros((steps + 1, len(signals)))
+    names = [s.replace(".", "::", 1) for s in signals]
+    with ecospy.EcosSimulation(ssp_path=str(ssp), step_size=step) as sim:
+        sim.init(parameter_set=parameter_set)
+        for k in range(steps + 1):
+            values[k] = [sim.get_real(n) for n in names]
+            if k < steps:
+                sim.step()
+        sim.terminate()
+    return Trajectories(np.arange(steps + 1) * step, signals, values, time.perf_counter() - started)
+
+
+def _libpython() -> Path:
+    return Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY")
+
+
+def ecos_cli_command(ssp: Path, step: float, steps: int, parameter_set: str = "robocosim") -> tuple[list[str], dict[str, str]]:
+    """The ``ecos simulate`` command line (and environment) that runs ``ssp`` outside Python."""
+    import ecospy
+
+    executable = Path(ecospy.__file__).parent / "binaries" / "ecos"
+    environment = dict(os.environ)
+    environment["LD_PRELOAD"] = str(_libpython())
+    environment["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+    command = [str(executable), "simulate", "--path", str(ssp), "--stepSize", repr(step),
+               "--stopTime", repr(steps * step), "--parameterSet", parameter_set, "--noParallel"]
+    return command, environment
+
+
+def run_ecos_cli(ssp: Path, step: float, steps: int, signals: list[str], parameter_set: str = "robocosim") -> Trajectories:
+    """The ecos command-line tool (a C++ host; libpython preloaded), its CSV output read back."""
+    import pandas as pd
+
+    with tempfile.TemporaryDirectory(prefix="ecos_cli_") as tmp:
+        command, environment = ecos_cli_command(ssp.resolve(), step, steps, parameter_set)
+        os.chmod(command[0], 0o755)
+        started = time.perf_counter()
+        done = subprocess.run(command, cwd=tmp, env=environment, capture_output=True, text=True, timeout=600)
+        wall = time.perf_counter() - started
+        if done.returncode != 0:
+            raise RuntimeError(f"ecos failed ({done.returncode}): {(done.stderr or done.stdout)[-2000:]}")
+        csv = next(Path(tmp).glob("*.csv"))
+        frame = pd.read_csv(csv)
+    frame.columns = [c.strip() for c in frame.columns]
+    time_column = next(c for c in frame.columns if c.lower() in ("time", "time[s]", "t"))
+    columns = [_ecos_column(frame.columns, s) for s in signals]
+    return Trajectories(frame[time_column].to_numpy(float), signals, frame[columns].to_numpy(float), wall)
+
+
+def _ecos_column(columns: list[str], signal: str) -> str:
+    instance, variable = signal.split(".", 1)
+    for candidate in (f"{instance}::{variable}[REAL]", f"{instance}::{variable}", signal):
+        if candidate in columns:
+            return candidate
+    raise KeyError(f"ecos CSV has no column for {signal}: {list(columns)[:8]} ...")
+
+
+# -- fmpy ----------------------------------------------------------------------------------------
+
+def fmpy_parameter_set(ssp: Path) -> tuple[object, list[str]]:
+    """The SSD's parameter bindings as the ParameterSet that ``simulate_ssp`` takes, and what
+    it cannot carry (fmpy 0.3's ``set_value`` has no String case)."""
+    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
+
+    ssd = read_ssd(str(ssp))
+    combined = ParameterSet(name="robocosim")
+    dropped = []
+    for component in ssd.system.elements:
+        for binding in getattr(component, "parameterBindings", []):
+            for values in binding.parameterValues:
+                for p in values.parameters:
+                    if p.type == "String":
+                        dropped.append(f"{component.name}.{p.name}")
+                        continue
+                    combined.parameters.append(Parameter(name=f"{component.name}.{p.name}", type=p.type,
+                                                         value=p.value, unit=p.unit))
+    return combined, dropped
+
+
+def run_fmpy(ssp: Path, step: float, steps: int, signals: list[str]) -> Trajectories:
+    """fmpy's ``simulate_ssp``, with the SSD's (non-String) bindings passed as its ``parameter_set``.
+
+    fmpy records each row after the step it starts at: its row ``k`` holds the outputs at
+    ``t_{k+1}``. Returned here on our grid ``t_1 .. t_n`` (the value at ``t_0`` is not recorded).
+    """
+    from fmpy.ssp.simulation import simulate_ssp
+
+    parameters, _ = fmpy_parameter_set(ssp)
+    started = time.perf_counter()
+    # stop a half step early: fmpy's `while time < stop_time` accumulates time by addition
+    rows = simulate_ssp(str(ssp), start_time=0.0, stop_time=(steps - 0.5) * step, step_size=step,
+                        parameter_set=parameters)
+    wall = time.perf_counter() - started
+    if len(rows) != steps:
+        raise RuntimeError(f"fmpy made {len(rows)} steps, expected {steps}")
+    values = np.column_stack([rows[s] for s in signals])
+    return Trajectories(np.asarray(rows["time"]) + step, signals, values, wall)
+
+
+RUNNERS: dict[str, Callable[..., Trajectories]] = {
+    "robocosim": run_robocosim, "libcosim": run_libcosim, "ecos": run_ecos, "ecos-cli": run_ecos_cli,
+    "fmpy": run_fmpy,
+}
+
+
+# -- until cosim.master has it: Jacobi as libcosim and ecos run it ---------------------------------
+
+def jacobi_like_other_engines(monkeypatch) -> None:
+    """Patch cosim.master so that Jacobi starts from a consistent initial exchange, like libcosim
+    and ecos (docs/ssp.md, "What each engine does"), and needs no feedthrough order.
+
+    Temporary, for the tests only: the fix belongs in ``FixedStepAlgorithm`` (the lead's). Once
+    the master has it, this patch changes nothing: at a consistent point another Jacobi
+    exchange reads and writes the same values.
+    """
+    from cosim.master import FixedStepAlgorithm
+
+    original_init = FixedStepAlgorithm.__init__
+    original_initialize = FixedStepAlgorithm.initialize
+
+    def __init__(self, components, kinds, connections, algorithm):  # noqa: N807
+        if algorithm != "jacobi":
+            return original_init(self, components, kinds, connections, algorithm)
+        flags = [c.feedthrough for c in components]
+        for c in components:
+            c.feedthrough = False  # Jacobi transfers all at once: no order, hence no loop to break
+        try:
+            original_init(self, components, kinds, connections, algorithm)
+        finally:
+            for c, flag in zip(components, flags):
+                c.feedthrough = flag
+
+    def initialize(self, start_time, stop_time):
+        original_initialize(self, start_time, stop_time)
+        if self.algorithm != "jacobi":
+            return
+        for _ in range(len(self.components) + 1):
+            before = self.row.copy()
+            self.exchange()
+            if np.array_equal(before, self.row):
+                return
+        raise RuntimeError("initial values did not settle: an algebraic loop")
+
+    monkeypatch.setattr(FixedStepAlgorithm, "__init__", __init__)
+    monkeypatch.setattr(FixedStepAlgorithm, "initialize", initialize)
