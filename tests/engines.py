@@ -197,9 +197,10 @@ def _ecos_column(columns: list[str], signal: str) -> str:
 
 # -- fmpy ----------------------------------------------------------------------------------------
 
-def fmpy_parameter_set(ssp: Path) -> tuple[object, list[str]]:
-    """The SSD's parameter bindings as the ParameterSet that ``simulate_ssp`` takes, and what
-    it cannot carry (fmpy 0.3's ``set_value`` has no String case)."""
+def fmpy_parameter_set(ssp: Path, strings: bool = False) -> tuple[object, list[str]]:
+    """The SSD's parameter bindings as the ParameterSet that ``simulate_ssp`` takes, and the
+    String ones left out unless ``strings`` (fmpy 0.3's ``set_value`` has no String case:
+    see :func:`fmpy_sets_strings`)."""
     from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 
     ssd = read_ssd(str(ssp))
@@ -209,7 +210,7 @@ def fmpy_parameter_set(ssp: Path) -> tuple[object, list[str]]:
         for binding in getattr(component, "parameterBindings", []):
             for values in binding.parameterValues:
                 for p in values.parameters:
-                    if p.type == "String":
+                    if p.type == "String" and not strings:
                         dropped.append(f"{component.name}.{p.name}")
                         continue
                     combined.parameters.append(Parameter(name=f"{component.name}.{p.name}", type=p.type,
@@ -217,7 +218,7 @@ def fmpy_parameter_set(ssp: Path) -> tuple[object, list[str]]:
     return combined, dropped
 
 
-def run_fmpy(ssp: Path, step: float, steps: int, signals: list[str]) -> Trajectories:
+def run_fmpy(ssp: Path, step: float, steps: int, signals: list[str], strings: bool = False) -> Trajectories:
     """fmpy's ``simulate_ssp``, with the SSD's (non-String) bindings passed as its ``parameter_set``.
 
     fmpy records each row after the step it starts at: its row ``k`` holds the outputs at
@@ -225,7 +226,7 @@ def run_fmpy(ssp: Path, step: float, steps: int, signals: list[str]) -> Trajecto
     """
     from fmpy.ssp.simulation import simulate_ssp
 
-    parameters, _ = fmpy_parameter_set(ssp)
+    parameters, _ = fmpy_parameter_set(ssp, strings)
     started = time.perf_counter()
     # stop a half step early: fmpy's `while time < stop_time` accumulates time by addition
     rows = simulate_ssp(str(ssp), start_time=0.0, stop_time=(steps - 0.5) * step, step_size=step,
@@ -283,3 +284,48 @@ def jacobi_like_other_engines(monkeypatch) -> None:
 
     monkeypatch.setattr(FixedStepAlgorithm, "__init__", __init__)
     monkeypatch.setattr(FixedStepAlgorithm, "initialize", initialize)
+
+
+def jacobi_from_zero_inputs(monkeypatch) -> None:
+    """Patch cosim.master so that Jacobi starts as fmpy's ``simulate_ssp`` does: every connected
+    input is 0.0 during the first step (fmpy sets every connector to 0.0 and exchanges nothing
+    before it). From then on it is plain Jacobi. For comparing with fmpy only."""
+    from cosim.master import FixedStepAlgorithm
+
+    original_initialize = FixedStepAlgorithm.initialize
+    original_exchange = FixedStepAlgorithm.exchange
+
+    def initialize(self, start_time, stop_time):
+        original_initialize(self, start_time, stop_time)
+        self._zero_inputs_pending = self.algorithm == "jacobi"
+
+    def exchange(self):
+        if not getattr(self, "_zero_inputs_pending", False):
+            return original_exchange(self)
+        self._zero_inputs_pending = False
+        for c in self.components:
+            self._read(c)
+        for c in self.components:
+            if len(self.wiring[c.name].sources):
+                c.set_inputs(np.zeros(len(self.wiring[c.name].sources)))
+        return self.row
+
+    monkeypatch.setattr(FixedStepAlgorithm, "initialize", initialize)
+    monkeypatch.setattr(FixedStepAlgorithm, "exchange", exchange)
+
+
+def fmpy_sets_strings(monkeypatch) -> None:
+    """Give fmpy 0.3's ``simulate_ssp`` the String case its ``set_value`` lacks (it raises
+    "Unsupported type: String"), so that a String parameter binding can be passed to it."""
+    import fmpy.ssp.simulation as simulation
+
+    original = simulation.set_value
+
+    def set_value(component, name, value):
+        variable = component.variables[name]
+        if variable.type == "String":
+            component.fmu.setString([variable.valueReference], [str(value)])
+        else:
+            original(component, name, value)
+
+    monkeypatch.setattr(simulation, "set_value", set_value)
