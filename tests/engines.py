@@ -11,7 +11,6 @@ FMUs these engines load run in this process and import this process's ``plant_mo
 """
 from __future__ import annotations
 
-import math
 import os
 import subprocess
 import sys
