@@ -11,6 +11,7 @@ FMUs these engines load run in this process and import this process's ``plant_mo
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -139,14 +140,30 @@ def run_ecos(ssp: Path, step: float, steps: int, signals: list[str], parameter_s
     started = time.perf_counter()
     values = np.zeros((steps + 1, len(signals)))
     names = [s.replace(".", "::", 1) for s in signals]
-    with ecospy.EcosSimulation(ssp_path=str(ssp), step_size=step) as sim:
-        sim.init(parameter_set=parameter_set)
-        for k in range(steps + 1):
-            values[k] = [sim.get_real(n) for n in names]
-            if k < steps:
-                sim.step()
-        sim.terminate()
+    # ecos 0.7 unpacks the archive into $TMPDIR/ecos_ssp_* and leaves it there: give it a folder of ours
+    with tempfile.TemporaryDirectory(prefix="ecos_") as tmp, _environment(TMPDIR=tmp):
+        with ecospy.EcosSimulation(ssp_path=str(ssp), step_size=step) as sim:
+            sim.init(parameter_set=parameter_set)
+            for k in range(steps + 1):
+                values[k] = [sim.get_real(n) for n in names]
+                if k < steps:
+                    sim.step()
+            sim.terminate()
     return Trajectories(np.arange(steps + 1) * step, signals, values, time.perf_counter() - started)
+
+
+@contextlib.contextmanager
+def _environment(**values: str):
+    saved = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _libpython() -> Path:
@@ -172,6 +189,7 @@ def run_ecos_cli(ssp: Path, step: float, steps: int, signals: list[str], paramet
 
     with tempfile.TemporaryDirectory(prefix="ecos_cli_") as tmp:
         command, environment = ecos_cli_command(ssp.resolve(), step, steps, parameter_set)
+        environment["TMPDIR"] = tmp  # where ecos unpacks the archive (and leaves it)
         os.chmod(command[0], 0o755)
         started = time.perf_counter()
         done = subprocess.run(command, cwd=tmp, env=environment, capture_output=True, text=True, timeout=600)

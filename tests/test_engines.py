@@ -95,7 +95,7 @@ def test_fmpy_runs_the_ssp_as_jacobi_from_zero_inputs(case, exported, monkeypatc
     assert 1e-6 < start < 1e-3  # rad / m: measured 3.2e-4 (sim1); docs/ssp.md explains it
 
 
-def test_fmpy_cannot_set_string_bindings_on_its_own(exported):
+def test_fmpy_cannot_set_string_bindings_on_its_own(exported, tmp_path, monkeypatch):
     """fmpy 0.3's simulate_ssp ignores the SSD's bindings (only its parameter_set argument is
     applied) and has no String case: without the test's patch the reference's `profile` fails."""
     need("fmpy")
@@ -105,6 +105,7 @@ def test_fmpy_cannot_set_string_bindings_on_its_own(exported):
     parameters, dropped = engines.fmpy_parameter_set(path)
     assert dropped == ["ref.profile[1]", "ref.profile[2]", "ref.profile[3]"]
     with_strings, _ = engines.fmpy_parameter_set(path, strings=True)
+    monkeypatch.setattr("tempfile.tempdir", str(tmp_path))  # fmpy leaves its unpacked FMUs when it fails
     with pytest.raises(Exception, match="Unsupported type: String"):
         simulate_ssp(str(path), stop_time=0.01, step_size=STEP, parameter_set=with_strings)
 
