@@ -144,6 +144,16 @@ def _warn(results: object) -> None:
         print(f"robocosim: warning: {warning}", file=sys.stderr)
 
 
+def _export_ssp(args: argparse.Namespace) -> int:
+    from cosim.ssp import export_scenario_ssp
+
+    path = export_scenario_ssp(args.scenario, args.case, args.set, Path(args.out), args.fmi,
+                               fmu_dir=Path(args.fmu_dir) if args.fmu_dir else None, stop_time=args.stop_time,
+                               step=args.step, parameter_files=args.ssv)
+    print(f"{path}  (run it here with: robocosim run {path}; docs/ssp.md for libcosim, ecos, fmpy)")
+    return 0
+
+
 def _show(args: argparse.Namespace) -> int:
     from cosim.report import format_result_set, plot_result_set
     from cosim.results import ResultSet, load_result
@@ -182,7 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run a scenario and print our figures beside the paper's")
     p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
-                   help=f"scenario name or .toml file (default: {DEFAULT_SCENARIO})")
+                   help=f"scenario name, .toml file or .ssp file (default: {DEFAULT_SCENARIO})")
     p.add_argument("--case", action="append", help="run only this case (repeatable)")
     p.add_argument("--set", action="append", default=[], metavar="INST.PARAM=VALUE",
                    help="override a parameter in every case (repeatable), e.g. ctl.Kp=100")
@@ -197,6 +207,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", action="store_true", help="also write tracking.png")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_run)
+
+    p = sub.add_parser("export-ssp", help="write one case of a scenario as an SSP 1.0 archive for other engines")
+    p.add_argument("scenario", help="scenario name or .toml file")
+    p.add_argument("--case", help="the case to export (needed when the scenario has several)")
+    p.add_argument("--set", action="append", default=[], metavar="INST.PARAM=VALUE",
+                   help="override a parameter (repeatable)")
+    p.add_argument("--stop-time", type=float, help="stop time T (s)")
+    p.add_argument("--step", type=float, help="communication step H (s)")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of the FMUs inside (default 2)")
+    p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
+    p.add_argument("--ssv", action="store_true", help="parameter values in .ssv files instead of inline")
+    p.add_argument("-o", "--out", required=True, help="the .ssp file to write")
+    p.set_defaults(func=_export_ssp)
 
     p = sub.add_parser("show", help="print (and plot) a saved result")
     p.add_argument("path")

@@ -33,7 +33,7 @@ class ConfigurationError(RobocosimError):
     """A system description that cannot be run: unknown model, bad connection, bad value."""
 
 
-class ScenarioError(RobocosimError):
+class ScenarioError(ConfigurationError):
     """A scenario that does not exist or whose file cannot be read."""
 
 

@@ -12,14 +12,18 @@ Semantics (DESIGN.md, "Master semantics", made precise here):
   artificial delay. Then every component steps from ``t_k`` to ``t_k + h``.
 * **Jacobi**. At each ``t_k`` all outputs are read first (a controller's with the inputs
   it received at ``t_{k-1}``), then all inputs are set, then all components step: every
-  path through a controller carries one step of delay.
+  path through a controller carries one step of delay. At ``t0`` the exchange is iterated
+  until it is consistent (connected inputs equal connected outputs at ``t0``), as libcosim
+  and ecos do, so that the same SSP gives the same numbers in all three.
+* Under Gauss-Seidel the order and the treatment of loops are :mod:`cosim.ordering`'s.
+* SIGINT/SIGTERM stop the loop between steps (:mod:`cosim.interrupts`).
 * Rows are recorded by observers (:class:`TimeSeriesObserver` keeps them in a
   preallocated array). A non-finite value stops the run, naming the variable and time;
   what was recorded before stays. Every component is closed (terminated and freed) on
   success and on error.
 
-Call order of :class:`FixedStepAlgorithm`: ``setup`` -> ``initialize`` -> ``step`` (for
-``k = 0 .. N``) -> ``finish``; :func:`simulate` drives it.
+Call order of :class:`FixedStepAlgorithm`: ``initialize`` -> (``exchange`` -> ``step``)
+for ``k = 0 .. N-1`` -> ``exchange`` at ``t_N`` -> ``finish``; :func:`simulate` drives it.
 """
 from __future__ import annotations
 
@@ -123,6 +127,8 @@ class _Wiring:
     offset: int  # of its outputs in the row vector
     size: int
     sources: np.ndarray  # row indices feeding its connected inputs
+    factor: np.ndarray | None = None  # input = factor * output + shift, where any connection transforms
+    shift: np.ndarray | None = None
 
 
 class FixedStepAlgorithm:
@@ -135,7 +141,8 @@ class FixedStepAlgorithm:
     kinds : dict
         Component name -> kind (``"reference"``, ``"controller"``, ...), for ordering.
     connections : list
-        ``((src_instance, src_var), (dst_instance, dst_var))`` pairs.
+        ``((src_instance, src_var), (dst_instance, dst_var))`` pairs, optionally followed by
+        ``factor, offset`` (``input = factor * output + offset``).
     algorithm : {"gauss-seidel", "jacobi"}
     schedule : Schedule, optional
         The evaluation order (:mod:`cosim.ordering`); by default derived from each
@@ -154,15 +161,21 @@ class FixedStepAlgorithm:
             offsets[c.name] = len(self.columns)
             self.columns.extend(f"{c.name}.{n}" for n in c.output_names)
         column_index = {name: i for i, name in enumerate(self.columns)}
-        inputs: dict[str, list[tuple[str, int]]] = {c.name: [] for c in components}
-        for (src, src_var), (dst, dst_var) in connections:
-            inputs[dst].append((dst_var, column_index[f"{src}.{src_var}"]))
+        inputs: dict[str, list[tuple[str, int, float, float]]] = {c.name: [] for c in components}
+        for connection in connections:
+            (src, src_var), (dst, dst_var) = connection[0], connection[1]
+            factor, shift = (connection[2], connection[3]) if len(connection) > 2 else (1.0, 0.0)
+            inputs[dst].append((dst_var, column_index[f"{src}.{src_var}"], factor, shift))
         self.wiring: dict[str, _Wiring] = {}
         for c in components:
             pairs = inputs[c.name]
-            c.connect_inputs([name for name, _ in pairs])
-            self.wiring[c.name] = _Wiring(c, offsets[c.name], len(c.output_names),
-                                          np.array([i for _, i in pairs], dtype=int))
+            c.connect_inputs([name for name, *_ in pairs])
+            wiring = _Wiring(c, offsets[c.name], len(c.output_names), np.array([i for _, i, *_ in pairs], dtype=int))
+            if any((f, o) != (1.0, 0.0) for *_, f, o in pairs):
+                wiring.factor = np.array([f for *_, f, _ in pairs])
+                wiring.shift = np.array([o for *_, o in pairs])
+            self.wiring[c.name] = wiring
+        connections = [(c[0], c[1]) for c in connections]
         if schedule is None:
             kinds_of = {c.name: kinds.get(c.name, "") for c in components}
             declared = {c.name: Feedthrough(bool(c.feedthrough), "declared") for c in components}
@@ -189,15 +202,29 @@ class FixedStepAlgorithm:
         w = self.wiring[c.name]
         if len(w.sources):
             self.current = c
-            c.set_inputs(self.row[w.sources])
+            if w.factor is None:
+                c.set_inputs(self.row[w.sources])
+            else:
+                c.set_inputs(self.row[w.sources] * w.factor + w.shift)
 
-    def exchange(self) -> np.ndarray:
-        """Bring every output and input to the current communication point; return the row."""
+    def exchange(self, initial: bool = False) -> np.ndarray:
+        """Bring every output and input to the current communication point; return the row.
+
+        Under Jacobi the ``initial`` exchange (at the start time) is iterated until the row
+        no longer changes, at most once per component, so that the connected inputs at t0
+        are the connected outputs at t0 -- as libcosim and ecos do; after that every
+        connection carries one step of delay.
+        """
         if self.algorithm == "jacobi":
-            for c in self.components:
-                self._read(c)
-            for c in self.components:
-                self._write(c)
+            passes = len(self.components) if initial else 1
+            for _ in range(passes):
+                before = self.row.copy() if initial else None
+                for c in self.components:
+                    self._read(c)
+                for c in self.components:
+                    self._write(c)
+                if initial and np.array_equal(before, self.row):
+                    break
             return self.row
         for c in self.state_driven:
             self._read(c)
@@ -302,7 +329,7 @@ def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, pro
         schedule = system.schedule()
         warnings = list(schedule.warnings)
         components, kinds = _make_components(system, backend, fmu_dir, cache, progress, schedule)
-        connections = [(c.source, c.target) for c in system.connections]
+        connections = [(c.source, c.target, c.factor, c.offset) for c in system.connections]
         algorithm = FixedStepAlgorithm(components, kinds, connections, system.algorithm, schedule)
         observers = [recorder, *observers]
         for observer in observers:
@@ -321,7 +348,7 @@ def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, pro
                     status = "interrupted"
                     error = f"interrupted by {interrupts.SIGNAL_NAMES[interrupts.pending()]} at t = {t:.6g} s"
                     break
-                row = algorithm.exchange()
+                row = algorithm.exchange(initial=k == 0)
                 if not np.isfinite(row).all():
                     bad = int(np.flatnonzero(~np.isfinite(row))[0])
                     owner = algorithm.columns[bad].split(".", 1)[0]

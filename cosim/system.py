@@ -82,13 +82,24 @@ class ComponentSpec:
 
 @dataclass(frozen=True)
 class Connection:
-    """Output ``source`` (instance, scalar variable) drives input ``target``."""
+    """Output ``source`` (instance, scalar variable) drives input ``target``:
+    ``target = factor * source + offset`` (an SSP's LinearTransformation or unit conversion;
+    written ``"src" = { to = "dst", factor = 2.0 }`` in a system file)."""
 
     source: tuple[str, str]
     target: tuple[str, str]
+    factor: float = 1.0
+    offset: float = 0.0
+
+    @property
+    def transformed(self) -> bool:
+        return self.factor != 1.0 or self.offset != 0.0
 
     def __str__(self) -> str:
-        return f"{'.'.join(self.source)} -> {'.'.join(self.target)}"
+        text = f"{'.'.join(self.source)} -> {'.'.join(self.target)}"
+        if self.transformed:
+            text += f" (x {self.factor:g} + {self.offset:g})"
+        return text
 
 
 @dataclass(frozen=True)
@@ -510,7 +521,9 @@ def system_from_table(table: schema.SystemTable, source: str) -> SystemDescripti
         components[name] = dataclasses.replace(spec, parameters=flat)
     connections: list[Connection] = []
     for src_text, targets in table.connections.items():
-        for dst_text in targets if isinstance(targets, list) else [targets]:
+        for target in targets if isinstance(targets, list) else [targets]:
+            transform = target if isinstance(target, schema.ConnectionTarget) else schema.ConnectionTarget(to=target)
+            dst_text = transform.to
             broken = set(table.components) - set(components)
             sources = _expand_end(src_text, components, source, problems, broken)
             destinations = _expand_end(dst_text, components, source, problems, broken)
@@ -521,7 +534,11 @@ def system_from_table(table: schema.SystemTable, source: str) -> SystemDescripti
                     f"{source}: connection {src_text} -> {dst_text}: {len(sources)} outputs "
                     f"but {len(destinations)} inputs")
                 continue
-            connections.extend(Connection(s, d) for s, d in zip(sources, destinations))
+            if not (math.isfinite(transform.factor) and math.isfinite(transform.offset)):
+                problems.append(f"{source}: connection {src_text} -> {dst_text}: factor and offset must be finite")
+                continue
+            connections.extend(Connection(s, d, transform.factor, transform.offset)
+                               for s, d in zip(sources, destinations))
     if problems:
         raise ConfigurationError.from_problems(list(dict.fromkeys(problems)))
     system = SystemDescription(

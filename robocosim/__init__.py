@@ -7,16 +7,21 @@ The public API for scripts::
     results["sim2"].metrics                            # pandas DataFrame, one row per joint
     same = robocosim.load_result("results/seed004_scara")
     robocosim.build_fmus(directory="fmus")             # FMUs for other tools
+    robocosim.export_ssp("seed004_scara", "sim1", out="sim1.ssp")   # a whole system for other engines
 """
 from cosim.errors import ConfigurationError, RobocosimError, ScenarioError, SimulationError
 from cosim.export import build_fmus, default_fmu_dir
 from cosim.results import Result, ResultSet, load_result
-from cosim.scenario import load_scenario, run_scenario, scenario_names
+from cosim.runner import run_scenario
+from cosim.scenario import load_scenario, scenario_names
+from cosim.ssp import export_scenario_ssp, read_ssp
 
 run = run_scenario
+export_ssp = export_scenario_ssp
 
 __all__ = [
-    "run", "run_scenario", "load_result", "load_scenario", "scenario_names", "build_fmus",
+    "run", "run_scenario", "load_result", "load_scenario", "scenario_names", "build_fmus", "export_ssp",
+    "read_ssp",
     "default_fmu_dir", "Result", "ResultSet", "RobocosimError", "ConfigurationError",
     "ScenarioError", "SimulationError",
 ]

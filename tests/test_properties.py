@@ -169,8 +169,8 @@ def test_any_field_of_the_metadata_loads_or_is_a_robocosim_error(tmp_path_factor
         loaded = robocosim.load_result(copy_dir)
         format_result_set(loaded)
         plot_result_set(loaded, copy_dir / "plot.png")
-    except RobocosimError as error:
-        assert "\n" not in str(error)
+    except RobocosimError as error:  # one complete line per problem
+        assert str(error).strip() and all(line.strip() for line in str(error).splitlines())
     shutil.rmtree(copy_dir.parent)
 
 
