@@ -452,6 +452,10 @@ class Fmi3CoSimulationComponent(_Fmi3Component):
         unzipped, description = self._description()
         if description.coSimulation is None:
             raise ConfigurationError(f"{self.name}: {self.path.name} has no CoSimulation interface")
+        if start_time != 0 and "pythonfmu3" in (description.generationTool or "").lower():
+            raise ConfigurationError(
+                f"{self.name}: {self.path.name} cannot start at t = {start_time:g} s as a co-simulation FMU: "
+                "pythonfmu3 does not pass the start time on (its outputs before the first step would be at t = 0)")
         self._instantiate(FMU3Slave, description.coSimulation.modelIdentifier, unzipped, description)
         fmu = self._fmu
         self._apply_parameters(description)

@@ -413,6 +413,22 @@ def test_time_event_splits_the_interval(solver, external_fmus):
     np.testing.assert_allclose(rows[:, 0], np.where(t <= 0.25, t, 0.5 - t), rtol=0, atol=1e-9)
 
 
+def test_model_exchange_starts_at_the_start_time(external_fmus):
+    """pythonfmu3 drops the start time of fmi3EnterInitializationMode; the component sets it,
+    so the FMU's initial event iteration at t0 = 0.5 s already sees its event of 0.25 s past."""
+    cache = FmuCache()
+    info = read_fmu(external_fmus["switch"])
+    switch = Fmi3ModelExchangeComponent("sw", info.variables, external_fmus["switch"], {}, cache)
+    try:
+        switch.connect_inputs([])
+        switch.start(0.5, 1.0)
+        switch.do_step(0.5, 0.25)
+        assert switch.get_outputs()[0] == pytest.approx(-0.25, abs=1e-12)
+    finally:
+        switch.close()
+        cache.cleanup()
+
+
 # -- bad input ----------------------------------------------------------------------------------------
 
 def one_line(error: pytest.ExceptionInfo) -> str:
@@ -458,6 +474,19 @@ def test_an_fmu_without_model_exchange_is_refused(fmi3_dir):
     with pytest.raises(ConfigurationError, match="has no ModelExchange interface"):
         component.start(0.0, 1.0)
     cache.cleanup()
+
+
+def test_a_pythonfmu3_cs_fmu_is_refused_a_start_time_other_than_zero(fmi3_dir):
+    path = fmu_path("joint_reference_3", fmi3_dir, 3)
+    cache = FmuCache()
+    component = fmi3_component("ref", read_fmu(path).variables, path, {}, cache, "cs")
+    try:
+        with pytest.raises(ConfigurationError) as error:
+            component.start(1.0, 2.0)
+    finally:
+        component.close()
+        cache.cleanup()
+    assert "cannot start at t = 1 s" in one_line(error)
 
 
 def test_an_me_fmu_with_event_indicators_is_refused(external_fmus):
