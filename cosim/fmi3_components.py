@@ -55,7 +55,7 @@ from cosim.fmu_slave import VariableSpec
 __all__ = [
     "INTERFACES", "SOLVERS", "SolverSettings", "FmuInfo", "read_fmu", "interfaces_of",
     "check_interface", "model_interfaces", "Fmi3CoSimulationComponent",
-    "Fmi3ModelExchangeComponent", "fmi3_component", "make_fmi3_components",
+    "Fmi3ModelExchangeComponent", "fmi3_component", "plant_interfaces", "make_fmi3_components",
 ]
 
 INTERFACES = ("cs", "me")
@@ -821,36 +821,62 @@ def fmi3_component(name: str, variables: dict[str, VariableSpec], path: Path, pa
     return Fmi3CoSimulationComponent(name, variables, path, parameters, cache, feedthrough)
 
 
+def plant_interfaces(system: Any) -> dict[str, str]:
+    """``{name: "me"}`` for every catalogue plant of ``system`` (what ``--interface me`` asks)."""
+    from cosim.catalog import get_model
+
+    return {name: "me" for name, spec in system.components.items()
+            if spec.model is not None and get_model(spec.model).kind == "plant"}
+
+
 def make_fmi3_components(system: Any, fmu_dir: Path | None, cache: FmuCache,
                          interfaces: Mapping[str, str] | None = None, solver: SolverSettings | None = None,
-                         progress: bool = False) -> tuple[list[Component], dict[str, str]]:
-    """FMI 3.0 components of every component of ``system`` (a ``SystemDescription``).
+                         progress: bool = False, fmi2_cs: bool = False) -> tuple[list[Component], dict[str, str]]:
+    """Components of every component of ``system`` (a ``SystemDescription``), FMI 3.0 where asked.
 
-    Catalogue models run as their FMI 3.0 FMUs (built into ``fmu_dir`` when missing or
-    stale), external FMUs as they are. ``interfaces`` maps instance name -> ``"cs"`` or
-    ``"me"`` (default ``"cs"``). Returns ``(components, kinds)`` as
+    ``interfaces`` maps instance name -> ``"cs"`` or ``"me"`` (default ``"cs"``). A
+    catalogue model runs as its FMI 3.0 FMU (built into ``fmu_dir`` when missing or stale)
+    -- with ``fmi2_cs``, those with interface ``"cs"`` run as their FMI 2.0 FMUs instead
+    (``cosim.components.FmuComponent``, the default path). An external FMU runs as what it
+    is (FMI 2.0: co-simulation only). Returns ``(components, kinds)`` as
     ``cosim.master.FixedStepAlgorithm`` takes them.
     """
     from cosim.catalog import get_model
+    from cosim.components import FmuComponent
     from cosim.export import ensure_fmus
 
     interfaces = dict(interfaces or {})
     unknown = set(interfaces) - set(system.components)
     if unknown:
         raise ConfigurationError(f"interface given for unknown component(s): {', '.join(sorted(unknown))}")
-    catalogue = sorted({s.model for s in system.components.values() if s.model})
-    paths = ensure_fmus(catalogue, fmu_dir, progress=progress, fmi_version=3) if catalogue else {}
+    fmi2_models = sorted({s.model for n, s in system.components.items()
+                          if s.model and fmi2_cs and interfaces.get(n, "cs") == "cs"})
+    fmi3_models = sorted({s.model for n, s in system.components.items()
+                          if s.model and not (fmi2_cs and interfaces.get(n, "cs") == "cs")})
+    paths2 = ensure_fmus(fmi2_models, fmu_dir, progress=progress) if fmi2_models else {}
+    paths3 = ensure_fmus(fmi3_models, fmu_dir, progress=progress, fmi_version=3) if fmi3_models else {}
     components: list[Component] = []
     kinds: dict[str, str] = {}
     for name, spec in system.components.items():
         interface = interfaces.get(name, "cs")
-        variables = system.variables(name)
         if spec.model is not None:
             model_class = get_model(spec.model)
             kinds[name] = model_class.kind
+            variables = system.variables(name)
             check_interface(interface, model_interfaces(model_class)["FMI 3.0"], f"{name} ({spec.model})")
-            components.append(fmi3_component(name, variables, paths[spec.model], spec.parameters, cache,
-                                             interface, solver, feedthrough=bool(model_class.feedthrough)))
+            if fmi2_cs and interface == "cs":
+                components.append(FmuComponent(name, variables, paths2[spec.model], spec.parameters, cache,
+                                               feedthrough=bool(model_class.feedthrough)))
+            else:
+                components.append(fmi3_component(name, variables, paths3[spec.model], spec.parameters, cache,
+                                                 interface, solver, feedthrough=bool(model_class.feedthrough)))
+            continue
+        info = read_fmu(spec.fmu)
+        if info.fmi_version == "2.0":
+            check_interface(interface, ("cs",), f"{name} ({Path(spec.fmu).name}, FMI 2.0)")
+            components.append(FmuComponent(name, info.variables, spec.fmu, spec.parameters, cache,
+                                           feedthrough=info.feedthrough))
         else:
-            components.append(fmi3_component(name, variables, spec.fmu, spec.parameters, cache, interface, solver))
+            components.append(fmi3_component(name, info.variables, spec.fmu, spec.parameters, cache,
+                                             interface, solver, feedthrough=info.feedthrough))
     return components, kinds

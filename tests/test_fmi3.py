@@ -25,7 +25,7 @@ from cosim.errors import ConfigurationError, SimulationError
 from cosim.export import build_fmus, fmu_contents_digest, fmu_is_current, fmu_path, verify_fmu
 from cosim.fmi3_components import (
     Fmi3CoSimulationComponent, Fmi3ModelExchangeComponent, SolverSettings, check_interface,
-    fmi3_component, interfaces_of, make_fmi3_components, model_interfaces, read_fmu,
+    fmi3_component, interfaces_of, make_fmi3_components, model_interfaces, plant_interfaces, read_fmu,
 )
 from cosim.fmi3_slave import derivative_unit
 from cosim.master import FixedStepAlgorithm, simulate
@@ -78,15 +78,16 @@ def seed004_system(case: str, stop: float = STOP):
     return system_from_dict(data)
 
 
-def run_fmi3(system, fmi3_dir, interfaces=None, solver=None):
-    """``system`` with every component as its FMI 3.0 FMU (``interfaces``: name -> "cs"/"me").
+def run_fmi3(system, fmi3_dir, interfaces=None, solver=None, fmi2_cs=False):
+    """``system`` with every component as its FMI 3.0 FMU (``interfaces``: name -> "cs"/"me"),
+    or with ``fmi2_cs`` only the model-exchange ones (the others as FMI 2.0 FMUs).
 
-    Through the public API this will be ``simulate(system, fmi_version=3, ...)`` with the
-    scenario keys ``interface = "me"`` and ``[experiment] solver``; the lead adapts it.
+    Through the public API this will be ``simulate(system, ...)`` with the scenario keys
+    ``interface = "me"`` and ``[experiment] solver``; the lead adapts it.
     """
     cache = FmuCache()
     try:
-        components, kinds = make_fmi3_components(system, fmi3_dir, cache, interfaces, solver)
+        components, kinds = make_fmi3_components(system, fmi3_dir, cache, interfaces, solver, fmi2_cs=fmi2_cs)
         connections = [(c.source, c.target) for c in system.connections]
         return drive(components, kinds, connections, system.step, system.stop_time)
     finally:
@@ -173,13 +174,17 @@ def test_build_records_digests_and_verify_detects_tampering(fmu_dir, fmi3_dir, t
 
 # -- model exchange against co-simulation, closed loop -----------------------------------------------
 
-@pytest.mark.parametrize("case", ["sim1", "sim3"])
-def test_me_plant_with_rk4_matches_the_fmi2_cs_plant(case, fmu_dir, fmi3_dir):
-    """RK4 with the plant's own substeps is the plant's CS integrator: the same numbers."""
+@pytest.mark.parametrize("case, fmi2_cs", [("sim1", False), ("sim3", False), ("sim3", True)])
+def test_me_plant_with_rk4_matches_the_fmi2_cs_plant(case, fmi2_cs, fmu_dir, fmi3_dir):
+    """RK4 with the plant's own substeps is the plant's CS integrator: the same numbers
+    (controller, reference, disturbance as FMI 3.0 or, ``fmi2_cs``, FMI 2.0 FMUs)."""
     system = seed004_system(case)
     reference = simulate(system, backend="fmu", fmu_dir=fmu_dir)
     assert reference.completed
-    columns, t, rows = run_fmi3(system, fmi3_dir, {"plant": "me"}, SolverSettings("rk4"))
+    interfaces = plant_interfaces(system)
+    assert interfaces == {"plant": "me"}
+    columns, t, rows = run_fmi3(system, fmi3_dir if not fmi2_cs else fmu_dir, interfaces, SolverSettings("rk4"),
+                                fmi2_cs=fmi2_cs)
     assert columns == reference.columns
     np.testing.assert_array_equal(t, reference.time)
     np.testing.assert_allclose(columns_of(columns, rows, JOINTS), columns_of(columns, reference.values, JOINTS),
