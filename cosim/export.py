@@ -539,6 +539,7 @@ def _build_fmu3(model_class: type, directory: Path) -> Path:
     import pythonfmu3
     from pythonfmu3 import FmuBuilder as Fmu3Builder
 
+    from cosim.fmi3_slave import fmi3_layout
     from plant_models.base import Plant
 
     identifier = model_identifier(model_class, 3)
@@ -546,6 +547,10 @@ def _build_fmu3(model_class: type, directory: Path) -> Path:
     adapter = "PlantSlave" if issubclass(model_class, Plant) else "ModelSlave"
     if adapter == "PlantSlave":
         _check_states_are_outputs(model_class)
+        try:
+            fmi3_layout(model_class)
+        except ValueError as error:
+            raise BuildError(str(error)) from None
     saved_path = list(sys.path)
     with tempfile.TemporaryDirectory(prefix="robocosim_build3_") as tmp:
         tmp_path = Path(tmp)

@@ -54,7 +54,7 @@ from cosim.fmu_slave import VariableSpec
 
 __all__ = [
     "INTERFACES", "SOLVERS", "SolverSettings", "FmuInfo", "read_fmu", "interfaces_of",
-    "check_interface", "model_interfaces", "Fmi3CoSimulationComponent",
+    "check_interface", "check_model_exchange", "model_interfaces", "Fmi3CoSimulationComponent",
     "Fmi3ModelExchangeComponent", "fmi3_component", "plant_interfaces", "make_fmi3_components",
 ]
 
@@ -258,6 +258,19 @@ def read_fmu(path: Path) -> FmuInfo:
                    event_indicators=description.numberOfEventIndicators, clocks=clocks)
 
 
+def check_model_exchange(info: FmuInfo, label: str) -> None:
+    """One-line ConfigurationError unless the master can integrate the FMU ``info`` describes:
+    it must offer ModelExchange and have no event indicators (state events) and no clocks."""
+    if "me" not in info.interfaces:
+        raise ConfigurationError(f"{label} has no ModelExchange interface")
+    if info.event_indicators:
+        raise ConfigurationError(
+            f"{label} has {info.event_indicators} event indicator(s): state events "
+            "are not supported by the master's model-exchange integration")
+    if info.clocks:
+        raise ConfigurationError(f"{label} declares clocks ({', '.join(info.clocks)}): clocks are not supported")
+
+
 def interfaces_of(path: Path) -> tuple[str, ...]:
     """``("cs",)``, ``("me",)`` or ``("cs", "me")``: the interfaces the FMU at ``path`` offers."""
     return read_fmu(path).interfaces
@@ -276,7 +289,8 @@ class _Fmi3Component(Component):
         self.path = Path(path)
         self.parameters = parameters
         self.cache = cache
-        self.feedthrough = bool(read_fmu(self.path).feedthrough if feedthrough is None else feedthrough)
+        self.info = read_fmu(self.path)
+        self.feedthrough = bool(self.info.feedthrough if feedthrough is None else feedthrough)
         self.messages: list[str] = []
         self._fmu: Any = None
         self._instantiated = False
@@ -511,6 +525,7 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
                  parameters: dict[str, Any], cache: FmuCache, feedthrough: bool | None = None,
                  solver: SolverSettings | None = None) -> None:
         super().__init__(name, variables, path, parameters, cache, feedthrough)
+        check_model_exchange(self.info, f"{name}: {self.path.name}")
         self.solver = solver or SolverSettings()
         self.substeps = self.solver.substeps or self._substeps_parameter()
         self.derivative_calls = 0
@@ -524,23 +539,10 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
 
     # -- start ------------------------------------------------------------------------------------
 
-    def _refuse_unsupported(self, description: Any) -> None:
-        what = f"{self.name}: {self.path.name}"
-        if description.modelExchange is None:
-            raise ConfigurationError(f"{what} has no ModelExchange interface")
-        if description.numberOfEventIndicators:
-            raise ConfigurationError(
-                f"{what} has {description.numberOfEventIndicators} event indicator(s): state events "
-                "are not supported by the master's model-exchange integration")
-        clocks = [v.name for v in description.modelVariables if v.type == "Clock"]
-        if clocks:
-            raise ConfigurationError(f"{what} declares clocks ({', '.join(clocks)}): clocks are not supported")
-
     def start(self, start_time: float, stop_time: float) -> None:
         from fmpy.fmi3 import FMU3Model, fmi3Boolean, fmi3Float64
 
         unzipped, description = self._description()
-        self._refuse_unsupported(description)
         self._instantiate(FMU3Model, description.modelExchange.modelIdentifier, unzipped, description)
         fmu = self._fmu
         self._apply_parameters(description)

@@ -8,7 +8,6 @@ import math
 import os
 import subprocess
 import sys
-import textwrap
 import zipfile
 from pathlib import Path
 
@@ -24,7 +23,7 @@ from cosim.components import Component, FmuCache
 from cosim.errors import ConfigurationError, SimulationError
 from cosim.export import build_fmus, fmu_contents_digest, fmu_is_current, fmu_path, verify_fmu
 from cosim.fmi3_components import (
-    Fmi3CoSimulationComponent, Fmi3ModelExchangeComponent, SolverSettings, check_interface,
+    Fmi3ModelExchangeComponent, SolverSettings, check_interface,
     fmi3_component, interfaces_of, make_fmi3_components, model_interfaces, plant_interfaces, read_fmu,
 )
 from cosim.fmi3_slave import derivative_unit
@@ -125,7 +124,7 @@ def test_fmi3_variables_are_the_fmi2_variables(fmu_dir, fmi3_dir):
             other = fmi3[variable]
             assert (other.value_reference, other.type, other.causality, other.variability, other.unit) == (
                 spec.value_reference, spec.type, spec.causality, spec.variability, spec.unit), variable
-            assert other.start == spec.start or (isinstance(spec.start, str) and other.start == spec.start)
+            assert other.start == spec.start, variable
 
 
 def test_plant_states_have_derivatives_units_and_nominals(fmi3_dir):
@@ -475,9 +474,9 @@ def test_an_fmu_without_model_exchange_is_refused(fmi3_dir):
     with pytest.raises(ConfigurationError) as error:
         check_interface("hybrid", ("cs", "me"), "plant (scara)")
     assert one_line(error) == "plant (scara): unknown interface 'hybrid'; valid: cs, me"
-    component = Fmi3ModelExchangeComponent("ctl", read_fmu(path).variables, path, {}, cache)
-    with pytest.raises(ConfigurationError, match="has no ModelExchange interface"):
-        component.start(0.0, 1.0)
+    with pytest.raises(ConfigurationError) as error:
+        Fmi3ModelExchangeComponent("ctl", read_fmu(path).variables, path, {}, cache)
+    assert one_line(error) == "ctl: robocosim_scara_computed_torque_fmi3.fmu has no ModelExchange interface"
     cache.cleanup()
 
 
@@ -498,13 +497,11 @@ def test_an_me_fmu_with_event_indicators_is_refused(external_fmus):
     path = external_fmus["ball"]
     assert read_fmu(path).event_indicators == 1
     cache = FmuCache()
-    component = Fmi3ModelExchangeComponent("ball", read_fmu(path).variables, path, {}, cache)
-    try:
-        with pytest.raises(ConfigurationError) as error:
-            component.start(0.0, 1.0)
-    finally:
-        component.close()
-        cache.cleanup()
+    with pytest.raises(ConfigurationError) as error:  # when the component is made, before any run
+        Fmi3ModelExchangeComponent("ball", read_fmu(path).variables, path, {}, cache)
+    with pytest.raises(ConfigurationError, match="event indicator"):
+        fmi3_component("ball", read_fmu(path).variables, path, {}, cache, "me")
+    cache.cleanup()
     assert one_line(error) == ("ball: BouncingBall.fmu has 1 event indicator(s): state events are not supported "
                                "by the master's model-exchange integration")
 
