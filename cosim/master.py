@@ -251,15 +251,29 @@ class FixedStepAlgorithm:
         return texts
 
 
-def _make_components(system: SystemDescription, backend: str, fmu_dir: Path | None,
-                     cache: FmuCache, progress: bool, schedule: Schedule) -> tuple[list[Component], dict[str, str]]:
+def _make_components(system: SystemDescription, backend: str, fmu_dir: Path | None, cache: FmuCache,
+                     progress: bool, schedule: Schedule, fmi_version: int = 2) -> tuple[list[Component], dict[str, str]]:
+    """One component per instance: a catalogue model as its FMU (FMI 2.0 co-simulation; FMI
+    3.0 where ``fmi_version`` is 3 or the instance runs as model exchange) or natively; an
+    external FMU as what it is."""
     from cosim.export import ensure_fmus
+    from cosim.fmi3_components import fmi3_component, read_fmu
 
     if backend not in BACKENDS:
         raise ConfigurationError(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
+    if fmi_version not in (2, 3):
+        raise ConfigurationError(f"unknown FMI version {fmi_version!r}; valid: 2, 3")
     kinds: dict[str, str] = {}
-    catalogue = sorted({s.model for s in system.components.values() if s.model})
-    paths = ensure_fmus(catalogue, fmu_dir, progress=progress) if backend == "fmu" and catalogue else {}
+    as_fmi3 = {n for n, s in system.components.items() if s.model and (fmi_version == 3 or s.interface == "me")}
+    if backend == "native" and any(s.interface == "me" for s in system.components.values()):
+        me = next(n for n, s in system.components.items() if s.interface == "me")
+        raise ConfigurationError(f"{me}: interface = \"me\" runs the plant's FMI 3.0 FMU; "
+                                 "the native backend runs models in Python only (use --backend fmu)")
+    models2 = sorted({s.model for n, s in system.components.items() if s.model and n not in as_fmi3})
+    models3 = sorted({s.model for n, s in system.components.items() if n in as_fmi3})
+    paths2 = ensure_fmus(models2, fmu_dir, progress=progress) if backend == "fmu" and models2 else {}
+    paths3 = ensure_fmus(models3, fmu_dir, progress=progress, fmi_version=3) if backend == "fmu" and models3 else {}
+    solver = system.solver_settings()
     direct = set(schedule.feedthrough)
     components: list[Component] = []
     for name, spec in system.components.items():
@@ -270,20 +284,27 @@ def _make_components(system: SystemDescription, backend: str, fmu_dir: Path | No
             kinds[name] = model_class.kind
             if backend == "native":
                 component: Component = NativeComponent(name, variables, model_class, parameters)
+            elif name in as_fmi3:
+                component = fmi3_component(name, variables, paths3[spec.model], parameters, cache,
+                                           spec.interface, solver, feedthrough=name in direct)
             else:
-                component = FmuComponent(name, variables, paths[spec.model], parameters, cache)
+                component = FmuComponent(name, variables, paths2[spec.model], parameters, cache)
         else:
             if backend == "native":
                 raise ConfigurationError(
                     f"{name} is an external FMU ({spec.fmu}); the native backend runs catalogue models only")
-            component = FmuComponent(name, variables, spec.fmu, parameters, cache)
+            if read_fmu(spec.fmu).fmi_version == "2.0":
+                component = FmuComponent(name, variables, spec.fmu, parameters, cache)
+            else:
+                component = fmi3_component(name, variables, spec.fmu, parameters, cache, spec.interface, solver,
+                                           feedthrough=name in direct)
         component.feedthrough = name in direct
         components.append(component)
     return components, kinds
 
 
 def simulate(system: SystemDescription, backend: str = "fmu", fmu_dir: Path | None = None,
-             progress: bool = False, observers: Sequence[Observer] = ()) -> Recording:
+             progress: bool = False, observers: Sequence[Observer] = (), fmi_version: int = 2) -> Recording:
     """Run ``system`` from its start to its stop time.
 
     Parameters
@@ -299,6 +320,10 @@ def simulate(system: SystemDescription, backend: str = "fmu", fmu_dir: Path | No
         Show a progress bar (after two seconds, on a terminal).
     observers : sequence of Observer
         Extra observers, called with every recorded row.
+    fmi_version : {2, 3}
+        Run catalogue models as their FMI 2.0 (default) or FMI 3.0 FMUs. A component whose
+        ``interface`` is ``"me"`` always runs as its FMI 3.0 model-exchange FMU, integrated
+        by the master (``system.solver``: RK4 with the plant's substeps, or CVODE).
 
     Returns
     -------
@@ -307,11 +332,11 @@ def simulate(system: SystemDescription, backend: str = "fmu", fmu_dir: Path | No
         left to the caller, which can then keep the partial result.
     """
     with interrupts.deferred():
-        return _simulate(system, backend, fmu_dir, progress, observers)
+        return _simulate(system, backend, fmu_dir, progress, observers, fmi_version)
 
 
 def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, progress: bool,
-              observers: Sequence[Observer]) -> Recording:
+              observers: Sequence[Observer], fmi_version: int) -> Recording:
     started = time.perf_counter()
     n = system.steps
     h, t0 = float(system.step), float(system.start_time)
@@ -328,7 +353,7 @@ def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, pro
     try:
         schedule = system.schedule()
         warnings = list(schedule.warnings)
-        components, kinds = _make_components(system, backend, fmu_dir, cache, progress, schedule)
+        components, kinds = _make_components(system, backend, fmu_dir, cache, progress, schedule, fmi_version)
         connections = [(c.source, c.target, c.factor, c.offset) for c in system.connections]
         algorithm = FixedStepAlgorithm(components, kinds, connections, system.algorithm, schedule)
         observers = [recorder, *observers]

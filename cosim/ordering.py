@@ -52,8 +52,12 @@ def fmu_feedthrough(path: Path) -> Feedthrough:
     inputs = {v for v in description.modelVariables if v.causality == "input"}
     if not inputs:
         return Feedthrough(False, "declared")
+    # an output that is a continuous state is set by integration, never by an input
+    states = {v.derivative for v in description.modelVariables if getattr(v, "derivative", None) is not None}
     unknown = False
     for output in description.outputs:
+        if output.variable in states:
+            continue
         if output.dependencies is None:
             unknown = True
         elif any(d in inputs for d in output.dependencies):

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from cosim import interrupts
-from cosim.errors import RunInterrupted, SimulationError
+from cosim.errors import ConfigurationError, RunInterrupted, SimulationError
 from cosim.master import BACKENDS, Recording, simulate
 from cosim.metrics import metrics_frame
 from cosim.results import Result, ResultSet
@@ -44,7 +44,8 @@ def versions() -> dict[str, str]:
     return out
 
 
-def prepare_fmus(systems: Iterable[SystemDescription], fmu_dir: Path | None, progress: bool = False) -> None:
+def prepare_fmus(systems: Iterable[SystemDescription], fmu_dir: Path | None, progress: bool = False,
+                 fmi_version: int = 2) -> None:
     """Build (or check) the FMUs of every catalogue model the systems use, before running.
 
     SIGINT/SIGTERM stop it at once (RunInterrupted): building runs no FMU code.
@@ -53,9 +54,15 @@ def prepare_fmus(systems: Iterable[SystemDescription], fmu_dir: Path | None, pro
 
     directory = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
     check_fmu_dir(directory)
-    names = sorted({s.model for system in systems for s in system.components.values() if s.model})
+    fmi2: set[str] = set()
+    fmi3: set[str] = set()
+    for system in systems:
+        for spec in system.components.values():
+            if spec.model:
+                (fmi3 if fmi_version == 3 or spec.interface == "me" else fmi2).add(spec.model)
     with interrupts.immediate("while building FMUs"):
-        ensure_fmus(names, directory, progress=progress)
+        ensure_fmus(sorted(fmi2), directory, progress=progress)
+        ensure_fmus(sorted(fmi3), directory, progress=progress, fmi_version=3)
 
 
 def check_fmu_dir(directory: Path) -> None:
@@ -82,7 +89,7 @@ def _result(scenario: Scenario, case: Case, system: SystemDescription, recording
         metrics = metrics_frame([])
     metadata = {
         "scenario": scenario.name, "case": case.name, "title": case.title,
-        "backend": backend, "algorithm": system.algorithm, "step": system.step,
+        "backend": backend, "algorithm": system.algorithm, "solver": system.solver, "step": system.step,
         "start_time": system.start_time, "stop_time": system.stop_time,
         "components": {n: {"model": s.model, "fmu": str(s.fmu) if s.fmu else None, "interface": s.interface,
                            "parameters": dict(s.parameters)}
@@ -103,12 +110,14 @@ def _result(scenario: Scenario, case: Case, system: SystemDescription, recording
 
 def run_case(scenario: Scenario, name: str, system: SystemDescription | None = None, backend: str = "fmu",
              fmu_dir: Path | None = None, progress: bool = False,
-             package_versions: dict[str, str] | None = None) -> Result:
+             package_versions: dict[str, str] | None = None, fmi_version: int = 2) -> Result:
     """Run one case (or ``system``, a variant of it) and return its Result (any status)."""
     case = scenario.cases[name]
     system = system or case.system
-    recording = simulate(system, backend=backend, fmu_dir=fmu_dir, progress=progress)
-    return _result(scenario, case, system, recording, backend, package_versions or versions())
+    recording = simulate(system, backend=backend, fmu_dir=fmu_dir, progress=progress, fmi_version=fmi_version)
+    result = _result(scenario, case, system, recording, backend, package_versions or versions())
+    result.metadata["fmi_version"] = fmi_version if backend == "fmu" else None
+    return result
 
 
 def _saving(out: Path, write: Callable[[], Any], result_set: ResultSet) -> None:
@@ -138,7 +147,8 @@ def run_scenario(scenario: Scenario | str | Path, cases: list[str] | None = None
                  step: float | None = None, backend: str = "fmu", fmu_dir: Path | None = None,
                  out: Path | None = None, progress: bool = False,
                  on_case: Callable[[str, Case], None] | None = None, algorithm: str | None = None,
-                 interface: str | None = None, solver: str | None = None) -> ResultSet:
+                 interface: str | None = None, solver: str | None = None, fmi_version: int = 2,
+                 **tolerances: float | None) -> ResultSet:
     """Run a scenario's cases and return their results.
 
     Parameters
@@ -147,10 +157,13 @@ def run_scenario(scenario: Scenario | str | Path, cases: list[str] | None = None
         A loaded scenario, a shipped scenario name (``robocosim list``) or a scenario file.
     cases : list of str, optional
         Cases to run (default all; cases they carry from are added).
-    assignments, stop_time, step, algorithm, interface, solver : optional
+    assignments, stop_time, step, algorithm, interface, solver, rtol, atol, max_step : optional
         Overrides for every case (see :func:`cosim.scenario.load_scenario`); only when
         ``scenario`` is not loaded yet.
     backend : {"fmu", "native"}
+    fmi_version : {2, 3}
+        Run catalogue models as their FMI 2.0 (default) or FMI 3.0 FMUs; plants with
+        ``interface = "me"`` always run as FMI 3.0 model exchange.
     fmu_dir : path, optional
         FMU directory (see :func:`cosim.export.default_fmu_dir`).
     out : path, optional
@@ -176,14 +189,22 @@ def run_scenario(scenario: Scenario | str | Path, cases: list[str] | None = None
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario, assignments=assignments, stop_time=stop_time, step=step,
-                                 algorithm=algorithm, interface=interface, solver=solver, cases=cases)
-    elif any(v is not None for v in (assignments, stop_time, step, algorithm, interface, solver)):
+                                 algorithm=algorithm, interface=interface, solver=solver, cases=cases,
+                                 **tolerances)
+    elif any(v is not None for v in (assignments, stop_time, step, algorithm, interface, solver,
+                                     *tolerances.values())):
         raise TypeError("overrides apply when loading: pass them to load_scenario")
     if backend not in BACKENDS:
-        from cosim.errors import ConfigurationError
-
         raise ConfigurationError(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
     order = scenario.case_order(cases)
+    if backend == "native":
+        for name in order:
+            me = [n for n, s in scenario.cases[name].system.components.items() if s.interface == "me"]
+            if me:
+                raise ConfigurationError(f"case {name}: {me[0]} has interface = \"me\", which runs the plant's "
+                                         "FMI 3.0 FMU; the native backend runs models in Python only")
+    if fmi_version not in (2, 3):
+        raise ConfigurationError(f"unknown FMI version {fmi_version!r}; valid: 2, 3")
     package_versions = versions()
     results: dict[str, Result] = {}
     result_set = ResultSet(scenario=scenario.name, results=results,
@@ -194,7 +215,7 @@ def run_scenario(scenario: Scenario | str | Path, cases: list[str] | None = None
     stopped: SimulationError | None = None
     with interrupts.deferred(), (writer if writer is not None else contextlib.nullcontext()):
         if backend == "fmu":
-            prepare_fmus((scenario.cases[n].system for n in order), fmu_dir, progress)
+            prepare_fmus((scenario.cases[n].system for n in order), fmu_dir, progress, fmi_version)
         current = None
         for name in order:
             if interrupts.pending():
@@ -211,7 +232,7 @@ def run_scenario(scenario: Scenario | str | Path, cases: list[str] | None = None
                 system = system.with_parameters(carried)
             if on_case is not None:
                 on_case(name, case)
-            result = run_case(scenario, name, system, backend, fmu_dir, progress, package_versions)
+            result = run_case(scenario, name, system, backend, fmu_dir, progress, package_versions, fmi_version)
             results[name] = result
             if writer is not None:
                 _saving(out, lambda: result.save(writer.staging / name), result_set)

@@ -231,6 +231,9 @@ class Overrides:
     algorithm: str | None = None
     interface: str | None = None
     solver: str | None = None
+    rtol: float | None = None
+    atol: float | None = None
+    max_step: float | None = None
 
     @classmethod
     def make(cls, assignments: Iterable[str | tuple[str, str, Any]] | None = None, **values: Any) -> "Overrides":
@@ -261,7 +264,7 @@ class Overrides:
                 components[instance].setdefault("parameters", {})[parameter] = value
         experiment = data.setdefault("experiment", {})
         if isinstance(experiment, dict):
-            for key in ("stop_time", "step", "algorithm", "solver"):
+            for key in ("stop_time", "step", "algorithm", "solver", "rtol", "atol", "max_step"):
                 if getattr(self, key) is not None:
                     experiment[key] = getattr(self, key)
         if self.interface is not None:
@@ -366,7 +369,7 @@ def scenario_path(name_or_path: str | Path) -> Path:
 def load_scenario(name_or_path: str | Path, assignments: Iterable[str | tuple[str, str, Any]] | None = None,
                   stop_time: float | None = None, step: float | None = None, algorithm: str | None = None,
                   interface: str | None = None, solver: str | None = None,
-                  cases: Iterable[str] | None = None) -> Scenario:
+                  cases: Iterable[str] | None = None, **tolerances: float | None) -> Scenario:
     """Load and validate a scenario, with overrides applied to every case.
 
     Parameters
@@ -379,6 +382,8 @@ def load_scenario(name_or_path: str | Path, assignments: Iterable[str | tuple[st
         Experiment overrides; ``interface="me"`` runs every plant as model exchange.
     cases : list of str, optional
         Load only these cases (and those they carry from); default all.
+    rtol, atol, max_step : float, optional
+        Model-exchange solver settings for every case.
 
     Raises
     ------
@@ -391,7 +396,7 @@ def load_scenario(name_or_path: str | Path, assignments: Iterable[str | tuple[st
     else:
         data = load_toml(path)
     return scenario_from_dict(data, path, assignments=assignments, stop_time=stop_time, step=step,
-                              algorithm=algorithm, interface=interface, solver=solver, cases=cases)
+                              algorithm=algorithm, interface=interface, solver=solver, cases=cases, **tolerances)
 
 
 def scenario_from_dict(data: Mapping[str, Any], path: str | Path = "<scenario>", **options: Any) -> Scenario:

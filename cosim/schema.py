@@ -69,6 +69,7 @@ class ExperimentTable(_Table):
     start_time: float | None = None
     algorithm: Algorithm | None = None
     solver: Solver | None = None
+    substeps: int | None = None
     rtol: float | None = None
     atol: float | None = None
     max_step: float | None = None
