@@ -304,7 +304,8 @@ def _make_components(system: SystemDescription, backend: str, fmu_dir: Path | No
 
 
 def simulate(system: SystemDescription, backend: str = "fmu", fmu_dir: Path | None = None,
-             progress: bool = False, observers: Sequence[Observer] = (), fmi_version: int = 2) -> Recording:
+             progress: bool = False, observers: Sequence[Observer] = (), fmi_version: int = 2,
+             cache: FmuCache | None = None) -> Recording:
     """Run ``system`` from its start to its stop time.
 
     Parameters
@@ -324,6 +325,8 @@ def simulate(system: SystemDescription, backend: str = "fmu", fmu_dir: Path | No
         Run catalogue models as their FMI 2.0 (default) or FMI 3.0 FMUs. A component whose
         ``interface`` is ``"me"`` always runs as its FMI 3.0 model-exchange FMU, integrated
         by the master (``system.solver``: RK4 with the plant's substeps, or CVODE).
+    cache : FmuCache, optional
+        Extracted FMUs to reuse (and keep) across runs; by default a new one, removed at the end.
 
     Returns
     -------
@@ -332,17 +335,17 @@ def simulate(system: SystemDescription, backend: str = "fmu", fmu_dir: Path | No
         left to the caller, which can then keep the partial result.
     """
     with interrupts.deferred():
-        return _simulate(system, backend, fmu_dir, progress, observers, fmi_version)
+        return _simulate(system, backend, fmu_dir, progress, observers, fmi_version, cache)
 
 
 def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, progress: bool,
-              observers: Sequence[Observer], fmi_version: int) -> Recording:
+              observers: Sequence[Observer], fmi_version: int, shared: FmuCache | None) -> Recording:
     started = time.perf_counter()
     n = system.steps
     h, t0 = float(system.step), float(system.start_time)
     t = t0
     recorder = TimeSeriesObserver()
-    cache = FmuCache()
+    cache = shared if shared is not None else FmuCache()
     components: list[Component] = []
     error: str | None = None
     status = "failed"
@@ -407,7 +410,8 @@ def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, pro
                 c.close()
             except Exception:  # keep closing the others; the run's own error matters more
                 pass
-        cache.cleanup()
+        if shared is None:
+            cache.cleanup()
     if algorithm is None:
         raise SimulationError("no component could be set up")
     count = recorder.count

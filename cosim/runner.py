@@ -110,11 +110,16 @@ def _result(scenario: Scenario, case: Case, system: SystemDescription, recording
 
 def run_case(scenario: Scenario, name: str, system: SystemDescription | None = None, backend: str = "fmu",
              fmu_dir: Path | None = None, progress: bool = False,
-             package_versions: dict[str, str] | None = None, fmi_version: int = 2) -> Result:
-    """Run one case (or ``system``, a variant of it) and return its Result (any status)."""
+             package_versions: dict[str, str] | None = None, fmi_version: int = 2,
+             cache: Any = None) -> Result:
+    """Run one case (or ``system``, a variant of it) and return its Result (any status).
+
+    ``cache``: a :class:`cosim.components.FmuCache` to reuse extracted FMUs across runs.
+    """
     case = scenario.cases[name]
     system = system or case.system
-    recording = simulate(system, backend=backend, fmu_dir=fmu_dir, progress=progress, fmi_version=fmi_version)
+    recording = simulate(system, backend=backend, fmu_dir=fmu_dir, progress=progress, fmi_version=fmi_version,
+                         cache=cache)
     result = _result(scenario, case, system, recording, backend, package_versions or versions())
     result.metadata["fmi_version"] = fmi_version if backend == "fmu" else None
     return result

@@ -1,0 +1,304 @@
+"""Many runs at once: cases of scenarios, and variants of them, on Dask worker processes.
+
+A :class:`RunTask` names a scenario file, the case to run (with the cases it carries from,
+which run first in the same task), overrides for every case, and parameter values for
+this run only. :func:`run_tasks` runs tasks on a Dask cluster -- by default a local one of
+worker *processes* with one thread each (Python FMUs run under the GIL: processes run in
+parallel, threads would not), or any Dask scheduler by address -- and returns one
+:class:`RunOutcome` per task, in task order, also for tasks that failed.
+
+What runs where:
+
+* the client validates everything and builds the FMUs before anything is dispatched (no
+  two workers build the same FMU, and a bad input fails before a worker starts);
+* a worker loads each scenario once (:func:`_worker_scenario`), keeps its extracted FMUs
+  between runs (:class:`cosim.components.FmuCache`), ignores SIGINT (the terminal sends
+  Ctrl-C to the whole process group: the client decides), and returns each run's Result;
+* a worker process that dies (an FMU that aborts) costs the runs it held: Dask retries them
+  on another worker (``allowed-failures``), after which they are ``failed`` with
+  "worker died"; the others complete;
+* SIGINT/SIGTERM in the client cancels what has not finished and returns what has,
+  marked, as :class:`cosim.errors.RunInterrupted` (its ``result`` is the list of outcomes).
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+from cosim import interrupts
+from cosim.errors import RunInterrupted
+from cosim.results import Result
+
+__all__ = ["RunTask", "RunOutcome", "run_tasks", "execute", "default_workers", "ALLOWED_FAILURES"]
+
+#: how often Dask re-runs a task whose worker died before it is given up
+ALLOWED_FAILURES = 2
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One run: a case of a scenario (after the cases it carries from) with its variant.
+
+    Attributes
+    ----------
+    key : str
+        Unique and stable across invocations (it names the run in results and for
+        ``--resume``).
+    scenario : str
+        Path of the scenario (or SSP) file.
+    case : str
+        The case whose result is the run's.
+    overrides : mapping
+        Keyword arguments of :func:`cosim.scenario.load_scenario` for every case
+        (``assignments``, ``stop_time``, ``step``, ``algorithm``, ``interface``, ...).
+    parameters : mapping
+        ``{instance: {parameter: value}}`` for ``case`` only (base names, vectors or
+        elements as in a scenario file).
+    backend, fmi_version, fmu_dir : as for :func:`cosim.runner.run_scenario`
+    keep_timeseries : bool
+        Return the time series too (else only metrics and metadata travel back).
+    """
+
+    key: str
+    scenario: str
+    case: str
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+    parameters: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    backend: str = "fmu"
+    fmi_version: int = 2
+    fmu_dir: str | None = None
+    keep_timeseries: bool = True
+
+
+@dataclass
+class RunOutcome:
+    """What a task gave: its case's Result (None if none was produced), and how it ended.
+
+    ``status`` is ``completed``, ``failed`` or ``interrupted``; ``results`` holds the
+    Results of every case the task ran (the carried-from ones first); ``worker`` names
+    the process that ran it.
+    """
+
+    key: str
+    status: str
+    error: str | None = None
+    wall_time: float = 0.0
+    results: dict[str, Result] = field(default_factory=dict)
+    case: str = ""
+    worker: str = ""
+
+    @property
+    def result(self) -> Result | None:
+        return self.results.get(self.case)
+
+
+def default_workers() -> int:
+    """Worker processes of a local cluster by default: the cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+# -- in a worker -----------------------------------------------------------------------------
+
+_SCENARIOS: dict[tuple, Any] = {}
+_CACHE: list[Any] = []
+
+
+def _worker_scenario(task: RunTask) -> Any:
+    from cosim.scenario import load_scenario
+
+    overrides = dict(task.overrides)
+    key = (task.scenario, repr(sorted(overrides.items())))
+    if key not in _SCENARIOS:
+        _SCENARIOS[key] = load_scenario(task.scenario, **overrides)
+    return _SCENARIOS[key]
+
+
+def _fmu_cache() -> Any:
+    """The FMUs extracted in this process, kept across runs (removed when it exits)."""
+    if not _CACHE:
+        import atexit
+
+        from cosim.components import FmuCache
+
+        _CACHE.append(FmuCache())
+        atexit.register(_CACHE[0].cleanup)
+    return _CACHE[0]
+
+
+def execute(task: RunTask) -> RunOutcome:
+    """Run ``task`` here (a worker calls this); any failure is the outcome's, not raised."""
+    from cosim.runner import run_case, versions
+
+    started = time.perf_counter()
+    outcome = RunOutcome(key=task.key, status="failed", case=task.case, worker=f"pid {os.getpid()}")
+    try:
+        scenario = _worker_scenario(task)
+        package_versions = versions()
+        fmu_dir = Path(task.fmu_dir) if task.fmu_dir else None
+        for name in scenario.case_order([task.case]):
+            case = scenario.cases[name]
+            system = case.system
+            if case.carry:
+                carried: dict[str, dict[str, Any]] = {}
+                for target, output in case.carry.items():
+                    instance, _, parameter = target.partition(".")
+                    carried.setdefault(instance, {})[parameter] = outcome.results[case.carry_from].text_outputs[output]
+                system = system.with_parameters(carried)
+            if name == task.case and task.parameters:
+                system = system.with_parameters(task.parameters)
+            result = run_case(scenario, name, system, task.backend, fmu_dir, False, package_versions,
+                              task.fmi_version, cache=_fmu_cache())
+            if not task.keep_timeseries:
+                result = Result(timeseries=result.timeseries.iloc[0:0], metrics=result.metrics,
+                                metadata=result.metadata)
+            outcome.results[name] = result
+            if not result.completed:
+                outcome.status, outcome.error = result.status, f"case {name}: {result.metadata.get('error')}"
+                break
+        else:
+            outcome.status = "completed"
+    except Exception as error:  # noqa: BLE001 -- a failed run is a row, not a crash of the sweep
+        outcome.error = str(error).splitlines()[0] if str(error) else type(error).__name__
+    outcome.wall_time = time.perf_counter() - started
+    return outcome
+
+
+def _ignore_sigint_plugin() -> Any:
+    """A Dask worker plugin: a worker process leaves Ctrl-C to the client (it would otherwise
+    stop in the middle of an FMU call; the client cancels what it wants cancelled)."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class IgnoreSigint(WorkerPlugin):
+        name = "robocosim-ignore-sigint"
+
+        def setup(self, worker: Any) -> None:
+            import signal
+
+            try:
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+            except ValueError:  # not the main thread: nothing to protect
+                pass
+
+    return IgnoreSigint()
+
+
+# -- in the client -----------------------------------------------------------------------------
+
+def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
+                     "distributed.worker.daemon": False, "distributed.logging.distributed": "error"})
+    if scheduler:
+        return Client(scheduler, timeout="10s"), None
+    cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=40)
+    return Client(cluster), cluster
+
+
+def run_tasks(tasks: Sequence[RunTask], workers: int | None = None, scheduler: str | None = None,
+              on_outcome: Callable[[RunOutcome], None] | None = None,
+              progress: bool = False, description: str = "runs") -> list[RunOutcome]:
+    """Run ``tasks`` on Dask; one outcome per task, in task order.
+
+    Parameters
+    ----------
+    tasks : sequence of RunTask
+        Validated runs (see :func:`cosim.sweep.plan` for sweeps); keys must be unique.
+    workers : int, optional
+        Worker processes of the local cluster (default: :func:`default_workers`); 0 runs
+        the tasks in this process, one after another (no isolation: for debugging).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``) to use instead.
+    on_outcome : callable, optional
+        Called in this process with each outcome as it arrives (to save it at once).
+    progress : bool
+        A progress bar over runs, with failures counted.
+
+    Raises
+    ------
+    RunInterrupted
+        On SIGINT/SIGTERM; ``error.result`` is the list of outcomes finished so far.
+    """
+    keys = [t.key for t in tasks]
+    if len(set(keys)) != len(keys):
+        raise ValueError("run keys must be unique")
+    outcomes: dict[str, RunOutcome] = {}
+    bar = _bar(len(tasks), progress, description)
+
+    def arrived(outcome: RunOutcome) -> None:
+        outcomes[outcome.key] = outcome
+        if on_outcome is not None:
+            on_outcome(outcome)
+        if bar is not None:
+            failed = sum(o.status != "completed" for o in outcomes.values())
+            bar.set_postfix_str(f"{failed} failed" if failed else "", refresh=False)
+            bar.update(1)
+
+    try:
+        with interrupts.deferred():
+            if workers == 0 and not scheduler:
+                for task in tasks:
+                    if interrupts.pending():
+                        break
+                    arrived(execute(task))
+            elif tasks:
+                _run_on_dask(tasks, workers, scheduler, arrived)
+            received = interrupts.pending()
+    finally:
+        if bar is not None:
+            bar.close()
+    if received is not None:
+        done = [outcomes[k] for k in keys if k in outcomes]
+        raise RunInterrupted(f"interrupted after {len(done)} of {len(tasks)} {description}", result=done,
+                             signal=received)
+    return [outcomes[k] for k in keys]
+
+
+def _run_on_dask(tasks: Sequence[RunTask], workers: int | None, scheduler: str | None,
+                 arrived: Callable[[RunOutcome], None]) -> None:
+    from distributed import KilledWorker
+
+    client, cluster = _client(workers, scheduler)
+    try:
+        client.register_plugin(_ignore_sigint_plugin())
+        futures = {client.submit(execute, task, key=f"robocosim-{task.key}-{os.getpid()}", pure=False): task
+                   for task in tasks}
+        pending = dict(futures)
+        while pending and not interrupts.pending():
+            finished = [f for f in pending if f.done()]
+            if not finished:
+                time.sleep(0.02)
+                continue
+            for future in finished:
+                task = pending.pop(future)
+                try:
+                    outcome = future.result()
+                except KilledWorker:
+                    outcome = RunOutcome(key=task.key, status="failed", case=task.case,
+                                         error=f"worker died (the run was tried {ALLOWED_FAILURES + 1} times)")
+                except Exception as error:  # noqa: BLE001 -- lost connection, cancelled, ...
+                    outcome = RunOutcome(key=task.key, status="failed", case=task.case,
+                                         error=f"{type(error).__name__}: {error}".splitlines()[0])
+                arrived(outcome)
+        for future in pending:
+            future.cancel()
+    finally:
+        client.close(timeout=10)
+        if cluster is not None:
+            cluster.close(timeout=10)
+
+
+def _bar(total: int, enabled: bool, description: str) -> Any:
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="run", desc=description, dynamic_ncols=True, leave=False, delay=0.5)
