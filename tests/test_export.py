@@ -1,17 +1,23 @@
 """FMUs of every catalogue model: valid, self-describing, and usable by another master."""
 from __future__ import annotations
 
-import zipfile
+import json
+import os
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
 from cosim import export
 from cosim.catalog import models
-from cosim.export import fmu_is_current, fmu_path, model_identifier
+from cosim.export import fmu_path, model_identifier
 
 
 def test_every_model_has_a_valid_fmu(fmu_dir):
@@ -53,11 +59,117 @@ def test_controller_outputs_declare_feedthrough_and_plants_do_not(fmu_dir):
     assert all(u.dependencies == [] for u in plant.outputs)
 
 
-def test_staleness_follows_the_sources(fmu_dir, monkeypatch):
-    path = fmu_path("scara", fmu_dir)
-    assert fmu_is_current(path)
-    monkeypatch.setattr(export, "source_digest", lambda: "something else")
-    assert not fmu_is_current(path)
+LINEAR_STEP = """
+[experiment]
+step = 0.001
+stop_time = 1.0
+
+[components.src]
+model = "joint_reference_3"
+parameters = { profile = "step", q1 = 3.0 }
+
+[components.plant]
+model = "mass_spring_damper_1"
+parameters = { m = 2.0, c = 1.2, k = 50.0 }
+
+[connections]
+"src.q_ref[1]" = "plant.tau[1]"
+"""
+
+
+def linear_step_response(t: np.ndarray, force: float, m: float = 2.0, c: float = 1.2, k: float = 50.0) -> np.ndarray:
+    """Closed form of m q'' + c q' + k q = force from rest (underdamped)."""
+    wn, zeta = np.sqrt(k / m), c / (2.0 * np.sqrt(k * m))
+    wd = wn * np.sqrt(1.0 - zeta**2)
+    return force / k * (1.0 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t)))
+
+
+class CopiedCheckout:
+    """A copy of the installed packages, run in subprocesses whose PYTHONPATH puts the
+    copy first, so its sources can be edited without touching ours."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.env = dict(os.environ, PYTHONPATH=str(root))
+        self.env.pop("ROBOCOSIM_FMU_DIR", None)
+        self.fmus = root / "fmu_cache"
+        (root / "step.toml").write_text(LINEAR_STEP)
+
+    def python(self, *args: str) -> subprocess.CompletedProcess:
+        done = subprocess.run([sys.executable, *args], cwd=self.root, env=self.env, capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        return done
+
+    def state(self, model: str = "mass_spring_damper_1") -> tuple[str, str]:
+        """The source digest of the copy, and what ``robocosim list`` says of ``model``'s FMU."""
+        out = self.python("-c", "import json, sys, cosim, cosim.export as e, cosim.cli as cli; "
+                                "print(json.dumps([cosim.__file__, e.source_digest()])); sys.stdout.flush(); "
+                                f"cli.main(['list', '--models', '--fmu-dir', {str(self.fmus)!r}])").stdout
+        lines = out.splitlines()
+        where, digest = json.loads(lines[0])
+        assert Path(where).resolve().is_relative_to(self.root.resolve()), where  # the copy, not ours
+        return digest, next(line.split()[2] for line in lines[1:] if line.split()[:1] == [model])
+
+    def run(self, out: str) -> pd.DataFrame:
+        self.python("-m", "cosim.cli", "run", "step.toml", "--fmu-dir", str(self.fmus), "--out", out, "--quiet")
+        return pd.read_csv(self.root / out / "run" / "timeseries.csv", index_col="time")
+
+    def fmu(self, model: str) -> tuple[str, str, bytes]:
+        """GUID, recorded source digest and the packaged linear.py of an FMU."""
+        with zipfile.ZipFile(self.fmus / f"robocosim_{model}.fmu") as archive:
+            guid = ET.fromstring(archive.read("modelDescription.xml")).get("guid")
+            digest = json.loads(archive.read(export.BUILD_INFO))["source_digest"]
+            return guid, digest, archive.read("resources/plant_models/linear.py")
+
+    def edit(self, relative: str, old: str, new: str) -> None:
+        path = self.root / relative
+        text = path.read_text()
+        assert text.count(old) == 1, (relative, old)
+        path.write_text(text.replace(old, new))
+
+
+def test_editing_a_model_source_changes_the_digest_and_run_rebuilds(package_copy):
+    """"run never runs a stale FMU" (README), end to end in a copied checkout: the digest
+    covers every model source (nested packages too) and the adapter, and nothing else; an
+    unchanged source tree reuses the FMU; after a physics edit ``robocosim list`` calls
+    the FMU stale, ``run`` rebuilds it (new GUID, the new digest recorded, the edited source
+    packaged), and the result is the closed form of the edited physics. (A process with
+    robocosim importable runs the host's model sources even from a stale FMU, so the
+    result alone could not show the rebuild: the FMU's contents do.)"""
+    checkout = CopiedCheckout(package_copy)
+    first_digest, listed = checkout.state()
+    assert listed == "-"  # not built yet
+    q = checkout.run("first")["plant.q[1]"]
+    t = q.index.to_numpy()
+    np.testing.assert_allclose(q.to_numpy(), linear_step_response(t, 3.0), atol=1e-9)
+    guid, recorded, _ = checkout.fmu("mass_spring_damper_1")
+    assert recorded == first_digest
+
+    checkout.run("again")  # nothing changed: the FMU is reused, not rebuilt
+    assert checkout.fmu("mass_spring_damper_1")[0] == guid
+
+    checkout.edit("cosim/scenario.py", '"""Scenarios:', '"""Edited. Scenarios:')  # not part of any FMU
+    assert checkout.state() == (first_digest, "built")
+
+    # the physics: the applied force counts twice
+    checkout.edit("plant_models/linear.py", "qdd = (self._force + self._dist",
+                  "qdd = (2.0 * self._force + self._dist")
+    edited_digest, listed = checkout.state()
+    assert edited_digest != first_digest and listed == "stale"
+    q = checkout.run("edited")["plant.q[1]"]
+    new_guid, recorded, packaged = checkout.fmu("mass_spring_damper_1")
+    assert new_guid != guid and recorded == edited_digest
+    assert b"qdd = (2.0 * self._force + self._dist" in packaged
+    np.testing.assert_allclose(q.to_numpy(), linear_step_response(t, 6.0), atol=1e-9)
+
+    # a nested controller module and the FMU adapter are covered too
+    fuzzy = sorted((checkout.root / "controller_models" / "fuzzy").glob("*.py"))[-1]
+    fuzzy.write_text(fuzzy.read_text() + "\n# edited\n")
+    nested_digest, listed = checkout.state()
+    assert nested_digest != edited_digest and listed == "stale"
+    adapter = checkout.root / "cosim" / "fmu_slave.py"
+    adapter.write_text(adapter.read_text() + "\n# edited\n")
+    assert checkout.state()[0] != nested_digest
 
 
 def test_an_fmu_runs_in_fmpys_own_master_and_matches_the_closed_form(fmu_dir):
