@@ -5,7 +5,6 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
@@ -154,10 +153,14 @@ def test_run_load_result_round_trip(tmp_path, fmu_dir):
     assert robocosim.load_result(out / "sim1") == results["sim1"]
 
 
-def test_console_script_end_to_end_from_another_directory(tmp_path):
-    """build, list and run as a user would, from a directory that is not the checkout,
-    with FMUs going to the default per-user location (here a temporary cache home)."""
-    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
+def test_console_script_end_to_end_from_another_directory(tmp_path, package_copy):
+    """build, list and run as a user would after ``pip install .``: from a directory that
+    is not the checkout, with a robocosim that has no ``fmus/`` beside its packages (a copy
+    of them on PYTHONPATH), so FMUs go to the per-user cache (here a temporary cache home)
+    -- checked unconditionally, also under an editable install or ``python -m pytest``."""
+    assert not (package_copy / "fmus").exists()
+    cache = tmp_path / "cache"
+    env = dict(os.environ, XDG_CACHE_HOME=str(cache), PYTHONPATH=str(package_copy))
     env.pop("ROBOCOSIM_FMU_DIR", None)
     cli = [sys.executable, "-m", "cosim.cli"]
     work = tmp_path / "elsewhere"
@@ -185,12 +188,27 @@ def test_console_script_end_to_end_from_another_directory(tmp_path):
     meta = json.loads((out / "sim1" / "result.json").read_text())
     assert meta["status"] == "completed" and meta["backend"] == "fmu" and meta["step"] == 0.001
     assert meta["versions"]["fmpy"] and meta["wall_time_s"] > 0
-    fmus = list((tmp_path / "cache" / "robocosim" / "fmus").glob("*.fmu")) if not _in_checkout() else []
-    if not _in_checkout():
-        assert {p.name for p in fmus} >= {"robocosim_scara.fmu", "robocosim_scara_computed_torque.fmu"}
+    cached = {p.name for p in (cache / "robocosim" / "fmus").glob("*.fmu")}
+    assert cached == {"robocosim_joint_reference_3.fmu", "robocosim_scara.fmu",
+                      "robocosim_scara_computed_torque.fmu"}
 
 
-def _in_checkout() -> bool:
-    import cosim
+def test_fmu_directory_precedence(tmp_path, package_copy):
+    """README: FMUs go to $ROBOCOSIM_FMU_DIR if set, else to fmus/ of a source checkout
+    (a writable fmus/ beside the packages), else to the per-user cache."""
+    cache, chosen = tmp_path / "cache", tmp_path / "chosen"
+    env = dict(os.environ, XDG_CACHE_HOME=str(cache), PYTHONPATH=str(package_copy))
+    env.pop("ROBOCOSIM_FMU_DIR", None)
 
-    return (Path(cosim.__file__).resolve().parents[1] / "fmus").is_dir()
+    def built_where(**extra: str) -> list[str]:
+        subprocess.run([sys.executable, "-m", "cosim.cli", "build", "--quiet", "square_pulse_3"], cwd=tmp_path,
+                       env=dict(env, **extra), capture_output=True, text=True, check=True)
+        found = sorted(tmp_path.rglob("robocosim_square_pulse_3.fmu"))
+        for path in found:
+            path.unlink()
+        return [path.relative_to(tmp_path).as_posix() for path in found]
+
+    assert built_where() == ["cache/robocosim/fmus/robocosim_square_pulse_3.fmu"]
+    (package_copy / "fmus").mkdir()
+    assert built_where() == ["site/fmus/robocosim_square_pulse_3.fmu"]
+    assert built_where(ROBOCOSIM_FMU_DIR=str(chosen)) == ["chosen/robocosim_square_pulse_3.fmu"]
