@@ -224,21 +224,45 @@ def test_the_scenarios_share_target_model_error_and_noise():
                                np.array(powers["noise"].pop()) * WEAK_RATIO / NOISE_RATIO, rtol=1e-12)
 
 
-def test_the_noise_power_is_40_percent_of_the_generalized_force_power():
-    """Definition of "40% the power of input signal": on each generalized force channel,
-    sample variance power/Ts = 0.4 x the mean square of that channel's force F_coeff(q) F
-    in the undisturbed exact-model BSC run of the scenario (over the held commands)."""
-    loaded = load_scenario("seed001_continuum")
-    result = simulate(system_from_dict(loaded.cases["bsc"].system), backend="native")
-    assert result.completed, result.error
-    frame = result.frame()
+@pytest.fixture(scope="module")
+def mean_square():
+    """Mean square per channel of the generalized force F_coeff(q) F of the undisturbed
+    exact-model BSC run of seed001_continuum, over its held commands."""
+    undisturbed = simulate(system_from_dict(load_scenario("seed001_continuum").cases["bsc"].system),
+                           backend="native")
+    assert undisturbed.completed, undisturbed.error
+    frame = undisturbed.frame()
     q = frame[Q].to_numpy()[:-1]
     forces = frame[[f"ctl.F[{i}]" for i in range(1, 7)]].to_numpy()[:-1]
     plant = Continuum()
     generalized = np.array([plant.actuator_matrix(qk) @ fk for qk, fk in zip(q, forces)])
-    noise = loaded.cases["bsc_noise"].system["components"]["dist"]["parameters"]
-    expected = NOISE_RATIO * np.mean(generalized**2, axis=0) * noise["Ts"]
-    np.testing.assert_allclose(noise["power"], expected, rtol=5e-4)  # four significant digits
+    return np.mean(generalized**2, axis=0)
+
+
+@pytest.mark.parametrize("case, ratio", [("bsc_noise", NOISE_RATIO), ("bsc_weak", WEAK_RATIO)])
+def test_the_applied_noise_has_the_stated_fraction_of_the_generalized_force_power(case, ratio, mean_square):
+    """"40% the power of input signal" as the docs define it, measured on what the case
+    applies rather than re-derived from its parameters: on each generalized-force channel
+    the recorded noise (6000 samples, Ts = h = 1 ms) is zero-mean and white, with sample
+    variance = ratio x the mean square of that channel's force F_coeff(q) F in the
+    undisturbed exact-model BSC run (over its 6000 held commands). Statistical bounds:
+    4 standard errors (variance: sqrt(2/N) = 1.8 %; mean and lag-1 correlation: 1/sqrt(N))."""
+    loaded = load_scenario("seed001_continuum")
+    case_system = loaded.cases[case].system
+    noise_only = {"experiment": case_system["experiment"],
+                  "components": {"dist": case_system["components"]["dist"]}, "connections": {}}
+    applied = simulate(system_from_dict(noise_only), backend="native").frame()
+    noise = applied[[f"dist.tau_dist[{i}]" for i in range(1, 7)]].to_numpy()[:-1]
+    n = len(noise)
+    assert n == 6000 and case_system["components"]["dist"]["parameters"]["Ts"] == 1e-3
+    variance = noise.var(axis=0)
+    np.testing.assert_allclose(variance / (ratio * mean_square), 1.0, atol=4 * math.sqrt(2 / n))
+    std = np.sqrt(variance)
+    assert np.all(np.abs(noise.mean(axis=0)) < 4 * std / math.sqrt(n))
+    lag1 = np.array([np.corrcoef(noise[:-1, i], noise[1:, i])[0, 1] for i in range(6)])
+    assert np.all(np.abs(lag1) < 4 / math.sqrt(n)), lag1
+    cross = np.corrcoef(noise.T)[np.triu_indices(6, 1)]
+    assert np.all(np.abs(cross) < 4 / math.sqrt(n)), cross
 
 
 # -- the claims on the papers' own numbers ----------------------------------------------------------------
