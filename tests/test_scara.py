@@ -56,11 +56,29 @@ def test_ddot_minus_2c_is_skew_symmetric():
         np.testing.assert_allclose(n + n.T, 0.0, atol=1e-8)
 
 
+# seed 004, table 2 ("Actual parameters of links"): l, m, I of links 1-3
+TABLE_2 = {"l1": 0.4, "l2": 0.4, "l3": 0.3, "m1": 10.0, "m2": 10.0, "m3": 3.9, "I1": 0.88, "I2": 0.58, "I3": 0.15}
+
+
 def test_printed_d22_of_the_paper_is_not_an_inertia():
-    """The printed D22 = -(m2/3 + m3) l2^2 + I2 + I3 is negative with table 2: a sign error."""
-    p = Scara().p
+    """The paper prints D22 = -(m2/3 + m3) l2^2 + I2 + I3. A diagonal entry of an inertia
+    matrix is twice the kinetic energy of a unit speed of that joint alone, so it is
+    positive. Pinocchio's kinetic energy of the bodies the other printed terms imply
+    (docs/fidelity.md) gives 2 T = (m2/3 + m3) l2^2 + I2 + I3 in every configuration: ours,
+    with the sign of the l2^2 term the print lost. With table 2 the print is -0.43 kg.m2."""
+    pin = pytest.importorskip("pinocchio")
+    arm = Scara()
+    assert {name: float(getattr(arm.p, name)) for name in TABLE_2} == TABLE_2  # the defaults are table 2
+    _, model, data = pinocchio_scara(arm)
+    p = arm.p
     printed_d22 = -(p.m2 / 3 + p.m3) * p.l2**2 + p.I2 + p.I3
-    assert printed_d22 < 0 < Scara().mass_matrix(np.zeros(3))[1, 1]
+    assert printed_d22 == pytest.approx(-0.43, abs=0.005)
+    unit_speed_of_joint_2 = np.array([0.0, 1.0, 0.0])
+    for q, _ in random_states(5):
+        twice_kinetic = 2.0 * pin.computeKineticEnergy(model, data, q, unit_speed_of_joint_2)
+        assert twice_kinetic == pytest.approx((p.m2 / 3 + p.m3) * p.l2**2 + p.I2 + p.I3, rel=1e-10)
+        assert arm.mass_matrix(q)[1, 1] == pytest.approx(twice_kinetic, rel=1e-10)
+        assert twice_kinetic > 0 > printed_d22
 
 
 def pinocchio_scara(arm: Scara):
