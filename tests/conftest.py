@@ -6,8 +6,8 @@ Markers (registered in pyproject.toml):
     A paper's full-length experiment (``tests/test_papers.py``). CI runs them (``.ci/run``
     runs plain ``pytest``); ``pytest -m "not slow"`` leaves them out locally.
 ``consistency``
-    A self-consistency check: the FMU path against the native path, a state or text
-    round trip. Worth keeping (it catches a broken adapter or master), but it cannot
+    A self-consistency check: the FMU path against the native path, a state, text or
+    file round trip. Worth keeping (it catches a broken adapter or master), but it cannot
     catch a mistake in model code, because both sides run the same model class; so it is
     not counted as a check against independent truth. Tests in files owned by others are
     marked here, by node id, in :data:`CONSISTENCY`; the hook fails the session if one of

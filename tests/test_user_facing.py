@@ -75,6 +75,7 @@ def test_the_run_directory_holds_exactly_the_documented_files(written):
     assert files == expected
 
 
+@pytest.mark.consistency  # a file round trip
 @pytest.mark.parametrize("case", ["sim1", "sim2"])
 def test_timeseries_files_hold_what_run_returned(written, case):
     """Parquet exactly; CSV to the last bit (pandas writes the shortest round-trip repr)."""
@@ -154,12 +155,14 @@ def test_result_set_files_hold_what_run_returned(written):
     assert claims.at[0, "verdict"] == ("holds" if holds else "fails")
 
 
+@pytest.mark.consistency  # a file round trip
 def test_load_result_gives_back_what_run_returned(written):
     out, results = written
     assert robocosim.load_result(out) == results
     assert robocosim.load_result(out / "sim2") == results["sim2"]
 
 
+@pytest.mark.consistency  # a file round trip
 def test_text_outputs_are_saved_in_result_json(tmp_path, fmu_dir):
     """A String output (a learned rule base) survives on disk exactly."""
     out = tmp_path / "learned"
