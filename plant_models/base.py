@@ -22,11 +22,15 @@ from __future__ import annotations
 import itertools
 import math
 import re
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
-from typing import Any, ClassVar, Iterator
+from typing import Any, ClassVar
 
 import numpy as np
+
+from plant_models.errors import ParameterError
+from plant_models.integrators import stepper
 
 __all__ = [
     "ParameterError",
@@ -41,10 +45,6 @@ __all__ = [
 ]
 
 ParameterValue = float | int | bool | str
-
-
-class ParameterError(ValueError):
-    """A parameter value (or combination of values) that the model cannot accept."""
 
 
 @dataclass(frozen=True)
@@ -392,6 +392,10 @@ class Plant(Model):
     :meth:`derivatives` and :meth:`initial_state`, and add ``INTEGRATION_PARAMETERS`` to
     their parameters. By default each output port copies the state segment of the same
     name; override :meth:`evaluate` for anything else.
+
+    The state ``self.x`` is a float array updated in place (its identity does not change);
+    inside :meth:`advance` the integrator works on it as a list of Python floats, which
+    for a handful of states is several times cheaper than numpy arithmetic.
     """
 
     kind = "plant"
@@ -400,8 +404,6 @@ class Plant(Model):
     state_attributes = ("x",)
 
     def setup(self) -> None:
-        from plant_models.integrators import stepper  # late: integrators imports this module
-
         self._step = stepper(self.p.integrator)
         self._substeps = self.p.substeps
         offsets: dict[str, slice] = {}
@@ -421,8 +423,12 @@ class Plant(Model):
         """State at the start of a run, from the parameters."""
         raise NotImplementedError
 
-    def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
-        """``dx/dt`` at ``(t, x)`` with the current inputs ``self.u``."""
+    def derivatives(self, t: float, x: Sequence[float]) -> list[float]:
+        """``dx/dt`` at ``(t, x)`` with the current inputs ``self.u``.
+
+        ``x`` is any sequence of floats in the layout of ``states`` (the integrators pass a
+        list); the result is a list of floats of the same length.
+        """
         raise NotImplementedError
 
     def evaluate(self, t: float) -> None:
@@ -432,10 +438,10 @@ class Plant(Model):
     def advance(self, t: float, dt: float) -> None:
         n = self._substeps
         h = dt / n
-        x = self.x
+        x = self.x.tolist()
         for k in range(n):
             x = self._step(self.derivatives, t + k * h, x, h)
-        self.x = x
+        self.x[:] = x
 
 
 class Source(Model):
