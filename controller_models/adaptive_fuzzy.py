@@ -141,10 +141,9 @@ class ScaraAdaptiveFuzzy(ComputedTorque):
         return self.basis_functions() @ self.theta
 
     def evaluate(self, t: float) -> None:
-        q, qd = self._q, self._qd
         self._f_hat[:] = self.estimate()
-        self._tau[:] = (self.model.mass_matrix(q) @ (self.outer_loop() + self._f_hat)
-                        + self.nonlinear_terms(q, qd))
+        acceleration = [v + f for v, f in zip(self.outer_loop(), self._f_hat.tolist())]
+        self._tau[:] = self.model.inverse_dynamics(self._q.tolist(), self._qd.tolist(), acceleration)
 
     def advance(self, t: float, dt: float) -> None:
         error = self._error

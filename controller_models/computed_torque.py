@@ -7,12 +7,13 @@
 the controller's own parameters (same names as the plant's physical parameters), so a
 scenario can give the controller a model that differs from the plant it drives. The
 paper's H^ has no friction term; the nominal ``fv`` defaults to zero, which is that.
+``tau`` is the nominal model's ``inverse_dynamics(q, q', outer loop)``: the plant class
+provides ``inverse_dynamics`` and ``bias_force`` (``H^``) besides ``mass_matrix`` etc.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import ClassVar
-
-import numpy as np
 
 from controller_models.base import Controller, joint_ports, nominal_model, nominal_parameters
 from plant_models.base import Parameter, Plant
@@ -43,21 +44,21 @@ class ComputedTorque(Controller):
         self._q_ref, self._qd_ref, self._qdd_ref = (self.input[k] for k in ("q_ref", "qd_ref", "qdd_ref"))
         self._q, self._qd = self.input["q"], self.input["qd"]
         self._tau = self.output["tau"]
+        self._kp, self._kd = self.p.Kp.tolist(), self.p.Kd.tolist()
 
-    def outer_loop(self) -> np.ndarray:
+    def outer_loop(self) -> list[float]:
         """The commanded acceleration ``q''_d + Kd e' + Kp e``."""
-        e = self._q_ref - self._q
-        ed = self._qd_ref - self._qd
-        return self._qdd_ref + self.p.Kd * ed + self.p.Kp * e
+        return [a + kd * (vr - v) + kp * (r - x) for a, kd, vr, v, kp, r, x in zip(
+            self._qdd_ref.tolist(), self._kd, self._qd_ref.tolist(), self._qd.tolist(),
+            self._kp, self._q_ref.tolist(), self._q.tolist())]
 
-    def nonlinear_terms(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    def nonlinear_terms(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
         """``H^(q, q') = C^ q' + G^ + Fv^ q'`` of the nominal model."""
-        model = self.model
-        return model.coriolis(q, qd) @ qd + model.gravity(q) + model.friction(qd)
+        return self.model.bias_force(q, qd)
 
     def evaluate(self, t: float) -> None:
-        q, qd = self._q, self._qd
-        self._tau[:] = self.model.mass_matrix(q) @ self.outer_loop() + self.nonlinear_terms(q, qd)
+        # tau = D^ (outer loop) + H^: the nominal model's inverse dynamics
+        self._tau[:] = self.model.inverse_dynamics(self._q.tolist(), self._qd.tolist(), self.outer_loop())
 
 
 _SCARA_INPUTS, _SCARA_TAU = joint_ports(Scara)

@@ -19,6 +19,7 @@ Kinetic and potential energy::
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -71,6 +72,8 @@ class Scara(Plant):
                    + p.I1 + p.I2 + p.I3)
         self._b = (p.m2 / 2 + p.m3) * p.l1 * p.l2
         self._c = (p.m2 / 3 + p.m3) * p.l2**2 + p.I2 + p.I3
+        self._g3 = -p.g * p.m3
+        self._fv = p.fv.tolist()
         self._tau = self.input["tau"]
         self._tau_dist = self.input["tau_dist"]
 
@@ -78,30 +81,66 @@ class Scara(Plant):
         return np.concatenate([self.p.q0, self.p.qd0])
 
     # -- dynamics terms (also used by controllers holding a nominal copy) ---------------------
+    #
+    # D, C and G element by element; the matrix forms below and the scalar hot path
+    # (bias_force, inverse_dynamics, joint_acceleration) are both built from these.
 
-    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+    def inertia_terms(self, q2: float) -> tuple[float, float, float, float]:
+        """The non-zero elements ``(D11, D12, D22, D33)`` of D(q); ``D13 = D23 = 0``."""
+        cos2 = math.cos(q2)
+        return self._a + 2.0 * self._b * cos2, self._c + self._b * cos2, self._c, self.p.m3
+
+    def coriolis_terms(self, q2: float, qd1: float, qd2: float) -> tuple[float, float, float]:
+        """The non-zero elements ``(C11, C12, C21)`` of C(q, q'), from the Christoffel symbols of D."""
+        h = self._b * math.sin(q2)
+        return -h * qd2, -h * (qd1 + qd2), h * qd1
+
+    def mass_matrix(self, q: Sequence[float]) -> np.ndarray:
         """Inertia matrix D(q), symmetric positive definite."""
-        cos2 = math.cos(q[1])
-        d11 = self._a + 2.0 * self._b * cos2
-        d12 = self._c + self._b * cos2
-        return np.array([[d11, d12, 0.0], [d12, self._c, 0.0], [0.0, 0.0, self.p.m3]])
+        d11, d12, d22, d33 = self.inertia_terms(float(q[1]))
+        return np.array([[d11, d12, 0.0], [d12, d22, 0.0], [0.0, 0.0, d33]])
 
-    def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    def coriolis(self, q: Sequence[float], qd: Sequence[float]) -> np.ndarray:
         """Coriolis/centrifugal matrix C(q, q') from the Christoffel symbols of D."""
-        h = self._b * math.sin(q[1])
-        return np.array([
-            [-h * qd[1], -h * (qd[0] + qd[1]), 0.0],
-            [h * qd[0], 0.0, 0.0],
-            [0.0, 0.0, 0.0],
-        ])
+        c11, c12, c21 = self.coriolis_terms(float(q[1]), float(qd[0]), float(qd[1]))
+        return np.array([[c11, c12, 0.0], [c21, 0.0, 0.0], [0.0, 0.0, 0.0]])
 
-    def gravity(self, q: np.ndarray) -> np.ndarray:
+    def gravity(self, q: Sequence[float]) -> np.ndarray:
         """Gravity vector G(q) = dV/dq."""
-        return np.array([0.0, 0.0, -self.p.g * self.p.m3])
+        return np.array([0.0, 0.0, self._g3])
 
-    def friction(self, qd: np.ndarray) -> np.ndarray:
+    def friction(self, qd: Sequence[float]) -> np.ndarray:
         """Viscous friction torque Fv q'."""
-        return self.p.fv * qd
+        return self.p.fv * np.asarray(qd, dtype=float)
+
+    def bias_force(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
+        """``C(q, q') q' + G(q) + Fv q'``: the generalized force at zero acceleration."""
+        w1, w2, w3 = qd
+        c11, c12, c21 = self.coriolis_terms(q[1], w1, w2)
+        fv1, fv2, fv3 = self._fv
+        return [c11 * w1 + c12 * w2 + fv1 * w1,
+                c21 * w1 + fv2 * w2,
+                self._g3 + fv3 * w3]
+
+    def inverse_dynamics(self, q: Sequence[float], qd: Sequence[float],
+                         qdd: Sequence[float]) -> list[float]:
+        """``tau = D(q) q'' + C(q, q') q' + G(q) + Fv q'`` (eq. 25 without disturbance)."""
+        a1, a2, a3 = qdd
+        d11, d12, d22, d33 = self.inertia_terms(q[1])
+        b1, b2, b3 = self.bias_force(q, qd)
+        return [d11 * a1 + d12 * a2 + b1, d12 * a1 + d22 * a2 + b2, d33 * a3 + b3]
+
+    def joint_acceleration(self, q: Sequence[float], qd: Sequence[float],
+                           force: Sequence[float]) -> list[float]:
+        """``q''`` from ``D(q) q'' = force - C(q, q') q' - G(q) - Fv q'`` in closed form.
+
+        D is a 2 x 2 block (the revolute joints) and the prismatic joint's ``m3``.
+        """
+        d11, d12, d22, d33 = self.inertia_terms(q[1])
+        b1, b2, b3 = self.bias_force(q, qd)
+        f1, f2, f3 = force[0] - b1, force[1] - b2, force[2] - b3
+        det = d11 * d22 - d12 * d12
+        return [(d22 * f1 - d12 * f2) / det, (d11 * f2 - d12 * f1) / det, f3 / d33]
 
     def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> float:
         return 0.5 * float(qd @ self.mass_matrix(q) @ qd)
@@ -124,9 +163,10 @@ class Scara(Plant):
 
     # -- state equation ----------------------------------------------------------------------
 
-    def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
-        q, qd = x[:3], x[3:]
-        force = (self._tau + self._tau_dist - self.coriolis(q, qd) @ qd
-                 - self.gravity(q) - self.friction(qd))
-        qdd = np.linalg.solve(self.mass_matrix(q), force)
-        return np.concatenate([qd, qdd])
+    def derivatives(self, t: float, x: Sequence[float]) -> list[float]:
+        q1, q2, q3, w1, w2, w3 = x
+        tau1, tau2, tau3 = self._tau.tolist()
+        dist1, dist2, dist3 = self._tau_dist.tolist()
+        qdd = self.joint_acceleration((q1, q2, q3), (w1, w2, w3),
+                                      (tau1 + dist1, tau2 + dist2, tau3 + dist3))
+        return [w1, w2, w3, *qdd]
