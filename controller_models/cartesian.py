@@ -39,7 +39,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from plant_models.base import Parameter, ParameterError, Port, Source
-from plant_models.revolute import LINKS_CH5, forward_kinematics, inverse_kinematics
+from plant_models.revolute import LINKS_CH5, inverse_kinematics, tip_position
 
 __all__ = ["PATHS", "path_point", "quintic_timing", "joint_spline", "start_configuration",
            "RevoluteCartesianReference"]
@@ -150,24 +150,26 @@ class RevoluteCartesianReference(Source):
         p = self.p
         spline = joint_spline(p.path, p.T, p.l1, p.l2, p.elbow, p.knots)
         self.spline = spline
-        self._breaks = [float(b) for b in spline.x]
-        self._coefficients = np.ascontiguousarray(spline.c.transpose(1, 0, 2))  # (interval, power, joint)
-        self._start = spline(0.0)
-        self._end = spline(p.T)
+        self._breaks = spline.x.tolist()
+        # per interval, per joint: the cubic's coefficients (c3, c2, c1, c0) in powers of t - break
+        self._cubics = spline.c.transpose(1, 2, 0).tolist()
+        self._start = spline(0.0).tolist()
+        self._end = spline(p.T).tolist()
         self._q, self._qd, self._qdd = (self.output[k] for k in ("q_ref", "qd_ref", "qdd_ref"))
         self._p = self.output["p_ref"]
 
     def evaluate(self, t: float) -> None:
         tau = t - self.p.t0
         if tau <= 0.0 or tau >= self.p.T:
-            self._q[:] = self._start if tau <= 0.0 else self._end
+            q = self._start if tau <= 0.0 else self._end
+            self._q[:] = q
             self._qd[:] = 0.0
             self._qdd[:] = 0.0
         else:
             k = min(bisect.bisect_right(self._breaks, tau) - 1, len(self._breaks) - 2)
             h = tau - self._breaks[k]
-            c3, c2, c1, c0 = self._coefficients[k]
-            self._q[:] = ((c3 * h + c2) * h + c1) * h + c0
-            self._qd[:] = (3.0 * c3 * h + 2.0 * c2) * h + c1
-            self._qdd[:] = 6.0 * c3 * h + 2.0 * c2
-        self._p[:] = forward_kinematics(self._q, self.p.l1, self.p.l2)
+            cubics = self._cubics[k]
+            self._q[:] = q = [((c3 * h + c2) * h + c1) * h + c0 for c3, c2, c1, c0 in cubics]
+            self._qd[:] = [(3.0 * c3 * h + 2.0 * c2) * h + c1 for c3, c2, c1, _ in cubics]
+            self._qdd[:] = [6.0 * c3 * h + 2.0 * c2 for c3, c2, _, _ in cubics]
+        self._p[:] = tip_position(*q, self.p.l1, self.p.l2)

@@ -26,6 +26,7 @@ actions"); ``revolute_flc_voltage`` gives the same law as motor voltages ``v = U
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import ClassVar
 
 import numpy as np
@@ -82,6 +83,7 @@ class FuzzyJointController(Controller):
         self.engine = Mamdani(thirteen_levels("e"), thirteen_levels("ec"), thirteen_levels("U"))
         self.setup_rules()
         self._GE, self._GC, self._GU = (np.array(v, dtype=float) for v in (p.GE, p.GC, p.GU))
+        self._ge, self._gc, self._gu = self._GE.tolist(), self._GC.tolist(), self._GU.tolist()
         self._q_ref, self._qd_ref = self.input["q_ref"], self.input["qd_ref"]
         self._q, self._qd = self.input["q"], self.input["qd"]
         self._command = self.output[self.command]
@@ -98,7 +100,7 @@ class FuzzyJointController(Controller):
     def reset(self, t0: float) -> None:
         self.U_prev = np.array(self.p.U0, dtype=float)
 
-    def fuzzy_output(self, e: np.ndarray, ec: np.ndarray) -> np.ndarray:
+    def fuzzy_output(self, e: Sequence[float], ec: Sequence[float]) -> np.ndarray:
         """Defuzzified output level f(e, ec) per joint, in [-6, 6]."""
         return self.engine.infer(e, ec)
 
@@ -107,11 +109,12 @@ class FuzzyJointController(Controller):
         return U
 
     def evaluate(self, t: float) -> None:
-        self.e[:] = self._GE * (self._q_ref - self._q)
-        self.ec[:] = self._GC * (self._qd_ref - self._qd)
-        dU = self.fuzzy_output(self.e, self.ec) / self._GU
-        self.U[:] = self.p.r * self.U_prev + dU
-        self._dU[:] = dU
+        # three joints: arithmetic on floats, numpy only for the fuzzy inference
+        self.e[:] = e = [g * (r - x) for g, r, x in zip(self._ge, self._q_ref.tolist(), self._q.tolist())]
+        self.ec[:] = ec = [g * (r - v) for g, r, v in zip(self._gc, self._qd_ref.tolist(), self._qd.tolist())]
+        self._dU[:] = dU = [f / g for f, g in zip(self.fuzzy_output(e, ec).tolist(), self._gu)]
+        r = self.p.r
+        self.U[:] = [r * previous + d for previous, d in zip(self.U_prev.tolist(), dU)]
         self._command[:] = self.command_from_torque(self.U)
 
     def advance(self, t: float, dt: float) -> None:

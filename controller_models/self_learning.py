@@ -42,6 +42,8 @@ base can be the next run's ``rules``.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from controller_models.fuzzy import format_centres, parse_centres
@@ -137,7 +139,7 @@ class RevoluteSelfLearningFLC(FuzzyJointController):
         self.steps = 0
         self.modified = np.zeros(JOINTS)
 
-    def fuzzy_output(self, e: np.ndarray, ec: np.ndarray) -> np.ndarray:
+    def fuzzy_output(self, e: Sequence[float], ec: Sequence[float]) -> np.ndarray:
         u, self._activation[:] = self.engine.infer(e, ec, self.R, return_activation=True)
         return u
 

@@ -39,6 +39,8 @@ only, so the flag is recorded when the step is taken and reported one sample lat
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +48,7 @@ from plant_models.base import INTEGRATION_PARAMETERS, Parameter, ParameterError,
 
 __all__ = [
     "LINKS_CH5", "LINKS_CH2", "RevoluteArm", "RevoluteArmDC",
-    "forward_kinematics", "inverse_kinematics",
+    "forward_kinematics", "inverse_kinematics", "tip_position",
 ]
 
 LINKS_CH5 = (0.6, 0.8)
@@ -65,6 +67,15 @@ def _integration_parameters(default: str) -> tuple[Parameter, ...]:
                       group=integrator.group), substeps)
 
 
+def tip_position(theta1: Any, theta2: Any, theta3: Any, l1: float, l2: float, *,
+                 cos: Callable = math.cos, sin: Callable = math.sin) -> tuple[Any, Any, Any]:
+    """Tip position ``(x, y, z)`` of joint angles given as floats (or, with numpy's ``cos``
+    and ``sin``, as arrays): ``rho = l1 cos th2 + l2 cos th3``,
+    ``(rho cos th1, rho sin th1, l1 sin th2 + l2 sin th3)``."""
+    reach = l1 * cos(theta2) + l2 * cos(theta3)
+    return reach * cos(theta1), reach * sin(theta1), l1 * sin(theta2) + l2 * sin(theta3)
+
+
 def forward_kinematics(q: np.ndarray, l1: float, l2: float) -> np.ndarray:
     """Tip position ``(x, y, z)`` in the base frame (origin at joint 2, z up).
 
@@ -80,10 +91,8 @@ def forward_kinematics(q: np.ndarray, l1: float, l2: float) -> np.ndarray:
     numpy.ndarray, shape (3,) or (N, 3)
     """
     q = np.asarray(q, dtype=float)
-    th1, th2, th3 = q[..., 0], q[..., 1], q[..., 2]
-    reach = l1 * np.cos(th2) + l2 * np.cos(th3)
-    return np.stack([reach * np.cos(th1), reach * np.sin(th1),
-                     l1 * np.sin(th2) + l2 * np.sin(th3)], axis=-1)
+    return np.stack(tip_position(q[..., 0], q[..., 1], q[..., 2], l1, l2, cos=np.cos, sin=np.sin),
+                    axis=-1)
 
 
 def inverse_kinematics(p: np.ndarray, l1: float, l2: float, elbow: str = "up") -> np.ndarray:
@@ -185,9 +194,10 @@ class RevoluteArm(Plant):
         self._g2 = (p.m1 + p.m2) * p.g * p.l1
         self._g3 = p.m2 * p.g * p.l2
         self._fv = np.array(p.fv, dtype=float)
+        self._fv_terms = self._fv.tolist()
         self._tau = self.input.get("tau")
+        self._tau_max = getattr(p, "tau_max", math.inf)  # the DC-motor arm limits voltages instead
         self._tau_dist = self.input["tau_dist"]
-        self._applied = np.zeros(3)
 
     def reset(self, t0: float) -> None:
         super().reset(t0)
@@ -197,30 +207,43 @@ class RevoluteArm(Plant):
         return np.concatenate([self.p.q0, self.p.qd0])
 
     # -- dynamics terms (also used by controllers holding a nominal copy) ---------------------
+    #
+    # D, C and G element by element; the matrix forms below and the scalar hot path
+    # (bias_force, joint_acceleration) are both built from these.
 
-    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """Inertia matrix D(q), symmetric positive definite (D12 = D13 = 0)."""
+    def inertia_terms(self, q: Sequence[float]) -> tuple[float, float, float, float]:
+        """The non-zero elements ``(D11, D22, D23, D33)`` of D(q); ``D12 = D13 = 0``."""
         p = self.p
-        c2, c3 = math.cos(q[1]), math.cos(q[2])
-        r1 = self._l1 * c2
-        reach = r1 + self._l2 * c3
+        r1 = self._l1 * math.cos(q[1])
+        reach = r1 + self._l2 * math.cos(q[2])
         d11 = p.J + p.m1 * r1 * r1 + p.m2 * reach * reach
-        d23 = self._m2_l1l2 * math.cos(q[1] - q[2])
-        return np.array([[d11, 0.0, 0.0], [0.0, self._m12_l1sq, d23], [0.0, d23, self._m2_l2sq]])
+        return d11, self._m12_l1sq, self._m2_l1l2 * math.cos(q[1] - q[2]), self._m2_l2sq
 
-    def _d11_gradient(self, q: np.ndarray) -> tuple[float, float]:
-        """(dD11/dth2, dD11/dth3)."""
+    def coriolis_terms(self, q: Sequence[float]) -> tuple[float, float, float]:
+        """``(dD11/dth2, dD11/dth3, m2 l1 l2 sin(th2 - th3))``: C(q, q') is linear in q' with these.
+
+        ``C = [[(a2 w2 + a3 w3)/2, a2 w1/2, a3 w1/2], [-a2 w1/2, 0, b w3], [-a3 w1/2, -b w2, 0]]``
+        with ``(a2, a3, b)`` these terms and ``w = q'``.
+        """
         p = self.p
         c2, s2, c3, s3 = math.cos(q[1]), math.sin(q[1]), math.cos(q[2]), math.sin(q[2])
         reach = self._l1 * c2 + self._l2 * c3
         a2 = -2.0 * self._l1 * s2 * (p.m1 * self._l1 * c2 + p.m2 * reach)
         a3 = -2.0 * p.m2 * reach * self._l2 * s3
-        return a2, a3
+        return a2, a3, self._m2_l1l2 * math.sin(q[1] - q[2])
 
-    def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    def gravity_terms(self, q: Sequence[float]) -> tuple[float, float]:
+        """The non-zero elements ``(G2, G3)`` of G(q) = dP/dq; ``G1 = 0``."""
+        return self._g2 * math.cos(q[1]), self._g3 * math.cos(q[2])
+
+    def mass_matrix(self, q: Sequence[float]) -> np.ndarray:
+        """Inertia matrix D(q), symmetric positive definite (D12 = D13 = 0)."""
+        d11, d22, d23, d33 = self.inertia_terms(q)
+        return np.array([[d11, 0.0, 0.0], [0.0, d22, d23], [0.0, d23, d33]])
+
+    def coriolis(self, q: Sequence[float], qd: Sequence[float]) -> np.ndarray:
         """Coriolis/centrifugal matrix C(q, q') from the Christoffel symbols of D."""
-        a2, a3 = self._d11_gradient(q)
-        b = self._m2_l1l2 * math.sin(q[1] - q[2])
+        a2, a3, b = self.coriolis_terms(q)
         w1, w2, w3 = float(qd[0]), float(qd[1]), float(qd[2])
         return np.array([
             [0.5 * (a2 * w2 + a3 * w3), 0.5 * a2 * w1, 0.5 * a3 * w1],
@@ -228,13 +251,31 @@ class RevoluteArm(Plant):
             [-0.5 * a3 * w1, -b * w2, 0.0],
         ])
 
-    def gravity(self, q: np.ndarray) -> np.ndarray:
+    def gravity(self, q: Sequence[float]) -> np.ndarray:
         """Gravity vector G(q) = dP/dq."""
-        return np.array([0.0, self._g2 * math.cos(q[1]), self._g3 * math.cos(q[2])])
+        return np.array([0.0, *self.gravity_terms(q)])
 
-    def friction(self, qd: np.ndarray) -> np.ndarray:
+    def friction(self, qd: Sequence[float]) -> np.ndarray:
         """Viscous friction torque Fv q'."""
-        return self._fv * qd
+        return self._fv * np.asarray(qd, dtype=float)
+
+    def bias_force(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
+        """``C(q, q') q' + G(q) + Fv q'``: the joint torque at zero acceleration."""
+        a2, a3, b = self.coriolis_terms(q)
+        g2, g3 = self.gravity_terms(q)
+        w1, w2, w3 = qd
+        fv1, fv2, fv3 = self._fv_terms
+        return [(a2 * w2 + a3 * w3) * w1 + fv1 * w1,
+                -0.5 * a2 * w1 * w1 + b * w3 * w3 + g2 + fv2 * w2,
+                -0.5 * a3 * w1 * w1 - b * w2 * w2 + g3 + fv3 * w3]
+
+    def inverse_dynamics(self, q: Sequence[float], qd: Sequence[float],
+                         qdd: Sequence[float]) -> list[float]:
+        """``tau = D(q) q'' + C(q, q') q' + G(q) + Fv q'``."""
+        d11, d22, d23, d33 = self.inertia_terms(q)
+        b1, b2, b3 = self.bias_force(q, qd)
+        a1, a2, a3 = qdd
+        return [d11 * a1 + b1, d22 * a2 + d23 * a3 + b2, d23 * a2 + d33 * a3 + b3]
 
     def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> float:
         return 0.5 * float(qd @ self.mass_matrix(q) @ qd)
@@ -252,46 +293,34 @@ class RevoluteArm(Plant):
 
     # -- state equation ------------------------------------------------------------------------
 
-    def joint_acceleration(self, q: np.ndarray, qd: np.ndarray,
-                           torque: np.ndarray) -> tuple[float, float, float]:
+    def joint_acceleration(self, q: Sequence[float], qd: Sequence[float],
+                           torque: Sequence[float]) -> list[float]:
         """q'' from ``D q'' = torque - C q' - G - Fv q'`` (D is block diagonal: 1 + 2x2)."""
-        p = self.p
-        c2, s2, c3, s3 = math.cos(q[1]), math.sin(q[1]), math.cos(q[2]), math.sin(q[2])
-        w1, w2, w3 = float(qd[0]), float(qd[1]), float(qd[2])
-        r1 = self._l1 * c2
-        reach = r1 + self._l2 * c3
-        d11 = p.J + p.m1 * r1 * r1 + p.m2 * reach * reach
-        a2 = -2.0 * self._l1 * s2 * (p.m1 * r1 + p.m2 * reach)
-        a3 = -2.0 * p.m2 * reach * self._l2 * s3
-        sin23 = math.sin(q[1] - q[2])
-        b = self._m2_l1l2 * sin23
-        d23 = self._m2_l1l2 * math.cos(q[1] - q[2])
-        fv = self._fv
-        f1 = torque[0] - (a2 * w2 + a3 * w3) * w1 - fv[0] * w1
-        f2 = torque[1] + 0.5 * a2 * w1 * w1 - b * w3 * w3 - self._g2 * c2 - fv[1] * w2
-        f3 = torque[2] + 0.5 * a3 * w1 * w1 + b * w2 * w2 - self._g3 * c3 - fv[2] * w3
-        d22, d33 = self._m12_l1sq, self._m2_l2sq
+        d11, d22, d23, d33 = self.inertia_terms(q)
+        b1, b2, b3 = self.bias_force(q, qd)
+        f1, f2, f3 = torque[0] - b1, torque[1] - b2, torque[2] - b3
         det = d22 * d33 - d23 * d23
-        return f1 / d11, (d33 * f2 - d23 * f3) / det, (d22 * f3 - d23 * f2) / det
+        return [f1 / d11, (d33 * f2 - d23 * f3) / det, (d22 * f3 - d23 * f2) / det]
 
-    def _limit(self) -> np.ndarray:
-        """Applied joint torque over the current step: the command limited to +-tau_max."""
-        limit = self.p.tau_max
-        np.clip(self._tau, -limit, limit, out=self._applied)
-        return self._applied
+    def applied_torque(self) -> list[float]:
+        """Joint torque the actuators deliver: the command ``tau`` limited to +-tau_max, plus
+        the disturbance ``tau_dist``."""
+        limit = self._tau_max
+        return [(limit if c > limit else -limit if c < -limit else c) + d
+                for c, d in zip(self._tau.tolist(), self._tau_dist.tolist())]
 
-    def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
-        torque = self._applied + self._tau_dist
-        qdd = self.joint_acceleration(x[:3], x[3:6], torque)
-        return np.array([x[3], x[4], x[5], qdd[0], qdd[1], qdd[2]])
+    def derivatives(self, t: float, x: Sequence[float]) -> list[float]:
+        q1, q2, q3, w1, w2, w3 = x
+        qdd = self.joint_acceleration((q1, q2, q3), (w1, w2, w3), self.applied_torque())
+        return [w1, w2, w3, *qdd]
 
     def evaluate(self, t: float) -> None:
         super().evaluate(t)
         self.output["saturated"][:] = self.saturation
 
     def advance(self, t: float, dt: float) -> None:
-        applied = self._limit()
-        self.saturation[:] = applied != self._tau
+        limit = self._tau_max
+        self.saturation[:] = [abs(command) > limit for command in self._tau.tolist()]
         super().advance(t, dt)
 
 
@@ -337,7 +366,6 @@ class RevoluteArmDC(RevoluteArm):
         super().setup()
         p = self.p
         self._v = self.input["v"]
-        self._v_applied = np.zeros(3)
         self._torque_per_ampere = p.n * p.Kt
 
     @property
@@ -354,13 +382,22 @@ class RevoluteArmDC(RevoluteArm):
     def initial_state(self) -> np.ndarray:
         return np.concatenate([self.p.q0, self.p.qd0, self.p.i0])
 
-    def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
+    def applied_voltage(self) -> list[float]:
+        """Motor voltages: the command ``v`` limited to +-Vmax."""
+        limit = self.p.Vmax
+        return [limit if v > limit else -limit if v < -limit else v for v in self._v.tolist()]
+
+    def derivatives(self, t: float, x: Sequence[float]) -> list[float]:
         p = self.p
-        current = x[6:9]
-        torque = self._torque_per_ampere * current + self._tau_dist
-        qdd = self.joint_acceleration(x[:3], x[3:6], torque)
-        di = (self._v_applied - p.R * current - p.Kb * x[3:6]) / p.L
-        return np.array([x[3], x[4], x[5], qdd[0], qdd[1], qdd[2], di[0], di[1], di[2]])
+        q1, q2, q3, w1, w2, w3, i1, i2, i3 = x
+        n_kt = self._torque_per_ampere
+        d1, d2, d3 = self._tau_dist.tolist()
+        qdd = self.joint_acceleration((q1, q2, q3), (w1, w2, w3),
+                                      (n_kt * i1 + d1, n_kt * i2 + d2, n_kt * i3 + d3))
+        v1, v2, v3 = self.applied_voltage()
+        R, L, Kb = p.R, p.L, p.Kb
+        return [w1, w2, w3, *qdd,
+                (v1 - R * i1 - Kb * w1) / L, (v2 - R * i2 - Kb * w2) / L, (v3 - R * i3 - Kb * w3) / L]
 
     def evaluate(self, t: float) -> None:
         x = self.x
@@ -372,6 +409,5 @@ class RevoluteArmDC(RevoluteArm):
 
     def advance(self, t: float, dt: float) -> None:
         limit = self.p.Vmax
-        np.clip(self._v, -limit, limit, out=self._v_applied)
-        self.saturation[:] = self._v_applied != self._v
+        self.saturation[:] = [abs(v) > limit for v in self._v.tolist()]
         Plant.advance(self, t, dt)
