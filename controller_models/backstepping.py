@@ -23,6 +23,7 @@ unit vector does not switch at the sampling rate when ``||z||`` is near zero.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import ClassVar
 
 import numpy as np
@@ -87,34 +88,30 @@ class ContinuumBacksteppingLaw(Controller):
         self._F = self.output["F"]
         self.tau = np.zeros(6)
         """Generalized force commanded at the last evaluation (diagnostic, not state)."""
-        self.inertia = np.eye(6)
-        """Nominal D^(q) of the current evaluation, set before :meth:`outer_loop` is called."""
 
     def check_reference(self) -> None:
         """Raise ParameterError if the reference position leaves the working range."""
         self.model.check_working_range(self._q_ref, f"{self.name}: reference q_ref")
 
-    def errors(self) -> tuple[np.ndarray, np.ndarray]:
+    def errors(self) -> tuple[list[float], list[float]]:
         """Position and velocity errors ``e = q_d - q`` and ``e'``."""
-        return self._q_ref - self._q, self._qd_ref - self._qd
+        return ([r - x for r, x in zip(self._q_ref.tolist(), self._q.tolist())],
+                [r - v for r, v in zip(self._qd_ref.tolist(), self._qd.tolist())])
 
-    def outer_loop(self) -> np.ndarray:
+    def outer_loop(self) -> list[float]:
         """The commanded acceleration ``y``."""
         raise NotImplementedError
 
-    def equivalent_force(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    def equivalent_force(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
         """Nominal nonlinear equivalent part ``C^ q' + G^ + B^ q'`` (001 eq. 44)."""
-        model = self.model
-        return model.coriolis(q, qd) @ qd + model.gravity(q) + model.friction(qd)
+        return self.model.bias_force(q, qd)
 
     def evaluate(self, t: float) -> None:
         self.check_reference()
-        q, qd = self._q, self._qd
-        model = self.model
-        self.inertia = model.mass_matrix(q)
-        tau = self.inertia @ self.outer_loop() + self.equivalent_force(q, qd)
-        self.tau[:] = tau
-        self._F[:] = model.actuator_forces(q, tau)
+        q, qd = self._q.tolist(), self._qd.tolist()
+        # tau = D^ y + C^ q' + G^ + B^ q': the nominal model's inverse dynamics
+        self.tau[:] = tau = self.model.inverse_dynamics(q, qd, self.outer_loop())
+        self._F[:] = self.model.actuator_forces(q, tau)
 
 
 class ContinuumBackstepping(ContinuumBacksteppingLaw):
@@ -126,10 +123,15 @@ class ContinuumBackstepping(ContinuumBacksteppingLaw):
     inputs = _INPUTS
     outputs = (_F,)
 
-    def outer_loop(self) -> np.ndarray:
+    def setup(self) -> None:
+        super().setup()
+        kp, kd = self.p.Kp.tolist(), self.p.Kd.tolist()
+        self._gains = [(a + b, a * b) for a, b in zip(kp, kd)]
+
+    def outer_loop(self) -> list[float]:
         e, ed = self.errors()
-        p = self.p
-        return self._qdd_ref + (p.Kp + p.Kd) * ed + (p.Kp * p.Kd) * e
+        return [a + k_sum * v + k_product * x
+                for a, (k_sum, k_product), v, x in zip(self._qdd_ref.tolist(), self._gains, ed, e)]
 
 
 def lyapunov_weight(kp: np.ndarray, kd: np.ndarray, p_diag: np.ndarray) -> np.ndarray:
@@ -191,15 +193,15 @@ class ContinuumRobustBackstepping(ContinuumBacksteppingLaw):
         self.w = np.zeros(6)
         """Robust term of the last evaluation (diagnostic, not state)."""
 
-    def robust_term(self, e: np.ndarray, ed: np.ndarray) -> np.ndarray:
+    def robust_term(self, e: Sequence[float], ed: Sequence[float]) -> np.ndarray:
         """``w = rho z / max(||z||, epsilon)`` with ``z = B^T Q (e, e')``."""
         self._xi[:6] = e
         self._xi[6:] = ed
         z = self._weight @ self._xi
         return (self.p.rho / max(float(np.linalg.norm(z)), self.p.epsilon)) * z
 
-    def outer_loop(self) -> np.ndarray:
+    def outer_loop(self) -> list[float]:
         e, ed = self.errors()
         p = self.p
         self.w[:] = self.robust_term(e, ed)
-        return self._qdd_ref + (p.Kp + p.Kd) * ed + (p.Kp * p.Kd) * e + self.w
+        return (self._qdd_ref + (p.Kp + p.Kd) * np.array(ed) + (p.Kp * p.Kd) * np.array(e) + self.w).tolist()

@@ -22,6 +22,8 @@ bounded nonlinear PD correction. The output is an acceleration, scaled by ``D^``
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from controller_models.backstepping import ContinuumBacksteppingLaw, backstepping_gains
@@ -92,17 +94,19 @@ class ContinuumFuzzyBackstepping(ContinuumBacksteppingLaw):
     def setup(self) -> None:
         super().setup()
         self.engine = pd_like_engine(self.p.rules)
+        p = self.p
+        self._gains = [(a + b, a * b) for a, b in zip(p.Kp.tolist(), p.Kd.tolist())]
+        self._ge, self._gc, self._gu = p.GE.tolist(), p.GC.tolist(), p.GU.tolist()
         self.u_fuzzy = np.zeros(6)
         """Fuzzy output of the last evaluation, in [-1, 1] (diagnostic, not state)."""
 
-    def fuzzy_correction(self, e: np.ndarray, ed: np.ndarray) -> np.ndarray:
+    def fuzzy_correction(self, e: Sequence[float], ed: Sequence[float]) -> list[float]:
         """``GU u_fz`` with the table's error convention (output minus set point)."""
-        p = self.p
-        self.u_fuzzy[:] = self.engine.infer(-p.GE * e, -p.GC * ed)
-        return p.GU * self.u_fuzzy
+        u = self.engine.infer([-g * x for g, x in zip(self._ge, e)], [-g * v for g, v in zip(self._gc, ed)])
+        self.u_fuzzy[:] = u
+        return [g * x for g, x in zip(self._gu, u.tolist())]
 
-    def outer_loop(self) -> np.ndarray:
+    def outer_loop(self) -> list[float]:
         e, ed = self.errors()
-        p = self.p
-        return (self._qdd_ref + (p.Kp + p.Kd) * ed + (p.Kp * p.Kd) * e
-                + self.fuzzy_correction(e, ed))
+        return [a + k_sum * v + k_product * x + f for a, (k_sum, k_product), v, x, f in zip(
+            self._qdd_ref.tolist(), self._gains, ed, e, self.fuzzy_correction(e, ed))]

@@ -120,8 +120,8 @@ class ContinuumSelfTuningBackstepping(ContinuumBacksteppingLaw):
         scale = 1.0 + np.abs(self.nu)
         return self.p.K1 * scale, self.p.K2 * scale
 
-    def outer_loop(self) -> np.ndarray:
-        e, ed = self.errors()
+    def outer_loop(self) -> list[float]:
+        e, ed = (np.array(v) for v in self.errors())
         p = self.p
         k1, k2 = self.gains()
         self._s[:] = -(ed + k1 * e)
@@ -129,8 +129,8 @@ class ContinuumSelfTuningBackstepping(ContinuumBacksteppingLaw):
         f_hat = np.einsum("jk,jk->j", self.theta, self._eps)
         self._u_tune[:] = self.engine.infer(-p.GE * e, -p.GC * ed)
         self._gain_scale[:] = 1.0 + np.abs(self.nu)
-        self._f_hat_out[:] = self.inertia @ f_hat
-        return self._qdd_ref + (k1 + k2) * ed + (k1 * k2) * e + f_hat
+        self._f_hat_out[:] = self.model.mass_matrix(self._q.tolist()) @ f_hat
+        return (self._qdd_ref + (k1 + k2) * ed + (k1 * k2) * e + f_hat).tolist()
 
     def advance(self, t: float, dt: float) -> None:
         p = self.p

@@ -36,9 +36,11 @@ every configuration as long as ``l > 0``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from scipy.linalg.lapack import dposv
 
 from plant_models.base import INTEGRATION_PARAMETERS, Parameter, ParameterError, Plant, Port
 
@@ -68,8 +70,9 @@ def check_working_range(q: np.ndarray, s_min: np.ndarray, s_max: np.ndarray,
     q = np.asarray(q, dtype=float)
     if q.shape != (6,):
         raise ParameterError(f"{label} must have 6 elements (s1, s2, s3, th1, th2, th3), got shape {q.shape}")
+    values = q.tolist()
     for i in range(3):
-        s, th = q[i], q[3 + i]
+        s, th = values[i], values[3 + i]
         if not s_min[i] <= s <= s_max[i]:
             raise ParameterError(
                 f"{label}[{i + 1}] = s{i + 1} = {s:g} m is outside the working range "
@@ -165,6 +168,11 @@ class Continuum(Plant):
         self._half_l = half
         self._mass_sum = (p.m1 + p.m2 + p.m3, p.m2 + p.m3, p.m3)
         self._damping = self._rayleigh_matrix(p.c1, p.c2)
+        # B is block diagonal per module: ((B[i,i], B[i,3+i]), (B[3+i,i], B[3+i,3+i]))
+        self._damping_blocks = [(float(self._damping[i, i]), float(self._damping[i, 3 + i]),
+                                 float(self._damping[3 + i, 3 + i])) for i in range(3)]
+        self._springs = list(zip(p.k1.tolist(), p.k2.tolist(), p.s0.tolist()))
+        self._limits = (p.s_min.tolist(), p.s_max.tolist(), p.theta_max.tolist())
         self._F = self.input["F"]
         self._tau_dist = self.input["tau_dist"]
 
@@ -185,8 +193,7 @@ class Continuum(Plant):
 
     def check_working_range(self, q: np.ndarray, label: str = "q") -> None:
         """Raise ParameterError unless ``q`` lies in this robot's working range."""
-        p = self.p
-        check_working_range(q, p.s_min, p.s_max, p.theta_max, label)
+        check_working_range(q, *self._limits, label)
 
     @classmethod
     def validate_target(cls, q: np.ndarray, label: str = "step target", **parameters: Any) -> None:
@@ -199,99 +206,126 @@ class Continuum(Plant):
         cls(**parameters).check_working_range(q, label)
 
     # -- dynamics terms (also used by controllers holding a nominal copy) ---------------------
+    #
+    # D, C, G, B and F_coeff element by element; the matrix forms and the hot path
+    # (bias_force, inverse_dynamics, joint_acceleration, actuator_force) are built from these.
 
-    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """Inertia matrix D(q) (001 eq. 15, corrected), symmetric positive definite."""
+    def inertia_rows(self, q: Sequence[float]) -> tuple[tuple[float, ...], ...]:
+        """D(q) (001 eq. 15, corrected) element by element, as six rows (it is symmetric)."""
         p = self.p
         s2, s3, th1, th2 = q[1], q[2], q[3], q[4]
         s1_, c1_ = math.sin(th1), math.cos(th1)
         s2_, c2_ = math.sin(th2), math.cos(th2)
         s12, c12 = math.sin(th1 + th2), math.cos(th1 + th2)
-        m23 = p.m2 + p.m3
-        d = np.empty((6, 6))
-        d[0, 0] = p.m1 + m23
-        d[0, 1] = m23 * c1_
-        d[0, 2] = p.m3 * c12
-        d[0, 3] = -m23 * s2 * s1_ - p.m3 * s3 * s12
-        d[0, 4] = -p.m3 * s3 * s12
-        d[0, 5] = 0.0
-        d[1, 1] = m23
-        d[1, 2] = p.m3 * c2_
-        d[1, 3] = -p.m3 * s3 * s2_
-        d[1, 4] = -p.m3 * s3 * s2_
-        d[1, 5] = 0.0
-        d[2, 2] = p.m3
-        d[2, 3] = p.m3 * s2 * s2_
-        d[2, 4] = 0.0
-        d[2, 5] = 0.0
-        inertia = p.I2 + p.I3 + p.m3 * s3 * (s3 + s2 * c2_)
-        d[3, 3] = p.I1 + inertia + m23 * s2 * s2 + p.m3 * s3 * s2 * c2_
-        d[3, 4] = inertia
-        d[4, 4] = p.I2 + p.I3 + p.m3 * s3 * s3
-        d[3, 5] = d[4, 5] = d[5, 5] = p.I3
-        lower = np.tril_indices(6, -1)
-        d[lower] = d.T[lower]
-        return d
+        m3, m23, I3 = p.m3, p.m2 + p.m3, p.I3
+        d00 = p.m1 + m23
+        d01 = m23 * c1_
+        d02 = m3 * c12
+        d03 = -m23 * s2 * s1_ - m3 * s3 * s12
+        d04 = -m3 * s3 * s12
+        d11 = m23
+        d12 = m3 * c2_
+        d13 = -m3 * s3 * s2_
+        d14 = -m3 * s3 * s2_
+        d22 = m3
+        d23 = m3 * s2 * s2_
+        inertia = p.I2 + I3 + m3 * s3 * (s3 + s2 * c2_)
+        d33 = p.I1 + inertia + m23 * s2 * s2 + m3 * s3 * s2 * c2_
+        d34 = inertia
+        d44 = p.I2 + I3 + m3 * s3 * s3
+        return ((d00, d01, d02, d03, d04, 0.0),
+                (d01, d11, d12, d13, d14, 0.0),
+                (d02, d12, d22, d23, 0.0, 0.0),
+                (d03, d13, d23, d33, d34, I3),
+                (d04, d14, 0.0, d34, d44, I3),
+                (0.0, 0.0, 0.0, I3, I3, I3))
 
-    def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Coriolis/centrifugal matrix C(q, q') from the Christoffel symbols of D."""
+    def coriolis_rows(self, q: Sequence[float], qd: Sequence[float]) -> tuple[tuple[float, ...], ...]:
+        """C(q, q') from the Christoffel symbols of D, element by element, as six rows."""
         p = self.p
-        m2, m3 = p.m2, p.m3
+        m3, m23 = p.m3, p.m2 + p.m3
         s2, s3, th1, th2 = q[1], q[2], q[3], q[4]
         ds2, ds3, dt1, dt2 = qd[1], qd[2], qd[3], qd[4]
         S1, C1 = math.sin(th1), math.cos(th1)
         S2, C2 = math.sin(th2), math.cos(th2)
         S12, C12 = math.sin(th1 + th2), math.cos(th1 + th2)
-        m23 = m2 + m3
         dt12 = dt1 + dt2
-        c = np.zeros((6, 6))
-        c[0, 1] = -m23 * S1 * dt1
-        c[0, 2] = -m3 * S12 * dt12
-        c[0, 4] = -m3 * (C12 * s3 * dt12 + S12 * ds3)
-        c[0, 3] = -m23 * (C1 * s2 * dt1 + S1 * ds2) + c[0, 4]
-        c[1, 2] = -m3 * S2 * dt12
-        c[1, 4] = -m3 * (C2 * s3 * dt12 + S2 * ds3)
-        c[1, 3] = -m23 * s2 * dt1 + c[1, 4]
-        c[2, 1] = m3 * S2 * dt1
-        c[2, 3] = -m3 * (C2 * s2 * dt1 - S2 * ds2 + s3 * dt12)
-        c[2, 4] = -m3 * s3 * dt12
-        c[3, 1] = (m23 * s2 + m3 * C2 * s3) * dt1
-        c[3, 2] = m3 * (C2 * s2 + s3) * dt12
-        c[3, 3] = (m23 * s2 + m3 * C2 * s3) * ds2 + m3 * ((C2 * s2 + s3) * ds3 - S2 * s2 * s3 * dt2)
-        c[3, 4] = m3 * ((C2 * s2 + s3) * ds3 - S2 * s2 * s3 * dt12)
-        c[4, 1] = m3 * C2 * s3 * dt1
-        c[4, 2] = m3 * s3 * dt12
-        c[4, 3] = m3 * s3 * (C2 * ds2 + S2 * s2 * dt1 + ds3)
-        c[4, 4] = m3 * s3 * ds3
-        return c
+        c01 = -m23 * S1 * dt1
+        c02 = -m3 * S12 * dt12
+        c04 = -m3 * (C12 * s3 * dt12 + S12 * ds3)
+        c03 = -m23 * (C1 * s2 * dt1 + S1 * ds2) + c04
+        c12 = -m3 * S2 * dt12
+        c14 = -m3 * (C2 * s3 * dt12 + S2 * ds3)
+        c13 = -m23 * s2 * dt1 + c14
+        c21 = m3 * S2 * dt1
+        c23 = -m3 * (C2 * s2 * dt1 - S2 * ds2 + s3 * dt12)
+        c24 = -m3 * s3 * dt12
+        c31 = (m23 * s2 + m3 * C2 * s3) * dt1
+        c32 = m3 * (C2 * s2 + s3) * dt12
+        c33 = (m23 * s2 + m3 * C2 * s3) * ds2 + m3 * ((C2 * s2 + s3) * ds3 - S2 * s2 * s3 * dt2)
+        c34 = m3 * ((C2 * s2 + s3) * ds3 - S2 * s2 * s3 * dt12)
+        c41 = m3 * C2 * s3 * dt1
+        c42 = m3 * s3 * dt12
+        c43 = m3 * s3 * (C2 * ds2 + S2 * s2 * dt1 + ds3)
+        c44 = m3 * s3 * ds3
+        return ((0.0, c01, c02, c03, c04, 0.0),
+                (0.0, 0.0, c12, c13, c14, 0.0),
+                (0.0, c21, 0.0, c23, c24, 0.0),
+                (0.0, c31, c32, c33, c34, 0.0),
+                (0.0, c41, c42, c43, c44, 0.0),
+                (0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
 
-    def gravity_force(self, q: np.ndarray) -> np.ndarray:
-        """Gravitational part of G(q): gradient of ``-g (m1 z1 + m2 z2 + m3 z3)``."""
-        p = self.p
+    def gravity_terms(self, q: Sequence[float]) -> list[float]:
+        """Gravitational part of G(q), element by element: gradient of ``-g (m1 z1 + m2 z2 + m3 z3)``."""
+        g = self.p.g
         s2, s3, th1, th2 = q[1], q[2], q[3], q[4]
-        c1_, s1_ = math.cos(th1), math.sin(th1)
-        c12, s12 = math.cos(th1 + th2), math.sin(th1 + th2)
+        s12 = math.sin(th1 + th2)
         total, m23, m3 = self._mass_sum
-        return p.g * np.array([
-            -total,
-            -m23 * c1_,
-            -m3 * c12,
-            m23 * s2 * s1_ + m3 * s3 * s12,
-            m3 * s3 * s12,
-            0.0,
-        ])
+        return [-g * total, -g * m23 * math.cos(th1), -g * m3 * math.cos(th1 + th2),
+                g * (m23 * s2 * math.sin(th1) + m3 * s3 * s12), g * m3 * s3 * s12, 0.0]
 
-    def spring_force(self, q: np.ndarray) -> np.ndarray:
-        """Actuator-spring part of G(q): gradient of the spring energy."""
-        p = self.p
+    def spring_terms(self, q: Sequence[float]) -> list[float]:
+        """Actuator-spring part of G(q), element by element: gradient of the spring energy."""
         half = self._half_l
-        stretch1 = q[:3] + half * q[3:] - p.s0
-        stretch2 = q[:3] - half * q[3:] - p.s0
-        f1 = p.k1 * stretch1
-        f2 = p.k2 * stretch2
-        return np.concatenate([f1 + f2, half * (f1 - f2)])
+        extension, bending = [], []
+        for (k1, k2, s0), s, th in zip(self._springs, q[:3], q[3:]):
+            f1 = k1 * (s + half * th - s0)
+            f2 = k2 * (s - half * th - s0)
+            extension.append(f1 + f2)
+            bending.append(half * (f1 - f2))
+        return extension + bending
 
-    def gravity(self, q: np.ndarray) -> np.ndarray:
+    def damping_terms(self, qd: Sequence[float]) -> list[float]:
+        """``B q'``, element by element (B is block diagonal per module, see :attr:`damping_matrix`)."""
+        extension, bending = [], []
+        for (b_ss, b_st, b_tt), ds, dth in zip(self._damping_blocks, qd[:3], qd[3:]):
+            extension.append(b_ss * ds + b_st * dth)
+            bending.append(b_st * ds + b_tt * dth)
+        return extension + bending
+
+    def actuator_terms(self, q: Sequence[float]) -> tuple[float, float, float, float, float]:
+        """The configuration-dependent elements of F_coeff(q) (001 eq. 14):
+        ``(cos th1, cos th2, cos(th1 + th2), s2 sin th2, l/2)``; see :meth:`actuator_matrix`."""
+        return (math.cos(q[3]), math.cos(q[4]), math.cos(q[3] + q[4]), q[1] * math.sin(q[4]),
+                self._half_l)
+
+    def mass_matrix(self, q: Sequence[float]) -> np.ndarray:
+        """Inertia matrix D(q) (001 eq. 15, corrected), symmetric positive definite."""
+        return np.array(self.inertia_rows(q))
+
+    def coriolis(self, q: Sequence[float], qd: Sequence[float]) -> np.ndarray:
+        """Coriolis/centrifugal matrix C(q, q') from the Christoffel symbols of D."""
+        return np.array(self.coriolis_rows(q, qd))
+
+    def gravity_force(self, q: Sequence[float]) -> np.ndarray:
+        """Gravitational part of G(q): gradient of ``-g (m1 z1 + m2 z2 + m3 z3)``."""
+        return np.array(self.gravity_terms(q))
+
+    def spring_force(self, q: Sequence[float]) -> np.ndarray:
+        """Actuator-spring part of G(q): gradient of the spring energy."""
+        return np.array(self.spring_terms(q))
+
+    def gravity(self, q: Sequence[float]) -> np.ndarray:
         """G(q) = dV/dq of 001 eq. (16): gravity and actuator springs."""
         return self.gravity_force(q) + self.spring_force(q)
 
@@ -300,21 +334,17 @@ class Continuum(Plant):
         """Constant Rayleigh damping matrix B = d2R/dq'2 (a copy)."""
         return self._damping.copy()
 
-    def friction(self, qd: np.ndarray) -> np.ndarray:
+    def friction(self, qd: Sequence[float]) -> np.ndarray:
         """Dissipative generalized force B q' of the actuator dampers (001 eq. 6).
 
         Named like :meth:`plant_models.scara.Scara.friction` so that controllers treat
         every plant's dissipative term alike.
         """
-        return self._damping @ qd
+        return np.array(self.damping_terms(qd))
 
-    def actuator_matrix(self, q: np.ndarray) -> np.ndarray:
+    def actuator_matrix(self, q: Sequence[float]) -> np.ndarray:
         """Force coefficient matrix F_coeff(q) of 001 eq. (14): generalized force = F_coeff F."""
-        half = self._half_l
-        c1_ = math.cos(q[3])
-        c2_ = math.cos(q[4])
-        c12 = math.cos(q[3] + q[4])
-        lever = q[1] * math.sin(q[4])
+        c1_, c2_, c12, lever, half = self.actuator_terms(q)
         return np.array([
             [1.0, 1.0, c1_, c1_, c12, c12],
             [0.0, 0.0, 1.0, 1.0, c2_, c2_],
@@ -324,9 +354,65 @@ class Continuum(Plant):
             [0.0, 0.0, 0.0, 0.0, half, -half],
         ])
 
-    def actuator_forces(self, q: np.ndarray, generalized_force: np.ndarray) -> np.ndarray:
-        """Actuator forces F with ``F_coeff(q) F = generalized_force`` (exact inverse)."""
-        return np.linalg.solve(self.actuator_matrix(q), generalized_force)
+    def actuator_force(self, q: Sequence[float], forces: Sequence[float]) -> list[float]:
+        """``F_coeff(q) F``: the generalized force of the actuator forces ``F``.
+
+        With the sums ``S_i = F1i + F2i`` and differences ``P_i = F1i - F2i`` of each
+        module's pair, the rows of F_coeff read ``S1 + c1 S2 + c12 S3``, ``S2 + c2 S3``,
+        ``S3``, ``l/2 (P1 + P2 + P3) + s2 sin(th2) S3``, ``l/2 (P2 + P3)``, ``l/2 P3``.
+        """
+        c1_, c2_, c12, lever, half = self.actuator_terms(q)
+        f11, f21, f12, f22, f13, f23 = forces
+        sum1, sum2, sum3 = f11 + f21, f12 + f22, f13 + f23
+        diff1, diff2, diff3 = f11 - f21, f12 - f22, f13 - f23
+        return [sum1 + c1_ * sum2 + c12 * sum3, sum2 + c2_ * sum3, sum3,
+                half * (diff1 + diff2 + diff3) + lever * sum3, half * (diff2 + diff3), half * diff3]
+
+    def actuator_forces(self, q: Sequence[float], generalized_force: Sequence[float]) -> list[float]:
+        """Actuator forces F with ``F_coeff(q) F = generalized_force``, in closed form.
+
+        F_coeff in the sums and differences of :meth:`actuator_force` is triangular: back
+        substitution gives ``S3, S2, S1`` and ``P3, P2, P1`` (``det F_coeff = l^3``).
+        """
+        c1_, c2_, c12, lever, half = self.actuator_terms(q)
+        t1, t2, t3, t4, t5, t6 = generalized_force
+        sum3 = t3
+        sum2 = t2 - c2_ * sum3
+        sum1 = t1 - c1_ * sum2 - c12 * sum3
+        diff3 = t6 / half
+        diff2 = t5 / half - diff3
+        diff1 = (t4 - lever * sum3) / half - diff2 - diff3
+        return [0.5 * (sum1 + diff1), 0.5 * (sum1 - diff1), 0.5 * (sum2 + diff2),
+                0.5 * (sum2 - diff2), 0.5 * (sum3 + diff3), 0.5 * (sum3 - diff3)]
+
+    def bias_force(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
+        """``C(q, q') q' + G(q) + B q'``: the generalized force at zero acceleration."""
+        w0, w1, w2, w3, w4, w5 = qd
+        coriolis = [a * w0 + b * w1 + c * w2 + d * w3 + e * w4 + f * w5
+                    for a, b, c, d, e, f in self.coriolis_rows(q, qd)]
+        return [c + g + s + b for c, g, s, b in zip(
+            coriolis, self.gravity_terms(q), self.spring_terms(q), self.damping_terms(qd))]
+
+    def inverse_dynamics(self, q: Sequence[float], qd: Sequence[float],
+                         qdd: Sequence[float]) -> list[float]:
+        """Generalized force ``D(q) q'' + C(q, q') q' + G(q) + B q'``."""
+        a0, a1, a2, a3, a4, a5 = qdd
+        return [r0 * a0 + r1 * a1 + r2 * a2 + r3 * a3 + r4 * a4 + r5 * a5 + b
+                for (r0, r1, r2, r3, r4, r5), b in zip(self.inertia_rows(q), self.bias_force(q, qd))]
+
+    def joint_acceleration(self, q: Sequence[float], qd: Sequence[float],
+                           force: Sequence[float]) -> list[float]:
+        """``q''`` from ``D(q) q'' = force - C(q, q') q' - G(q) - B q'``.
+
+        D is dense, so LAPACK's Cholesky solver (``dposv``, through
+        ``scipy.linalg.lapack``) does it: on a 6 x 6 system it costs a fifth of
+        ``numpy.linalg.solve``, whose general machinery dominates at this size.
+        """
+        rhs = [f - b for f, b in zip(force, self.bias_force(q, qd))]
+        _, qdd, info = dposv(np.array(self.inertia_rows(q)), rhs)
+        if info != 0:
+            raise ParameterError(f"{self.name}: D(q) is not positive definite at q = {list(q)}")
+        return qdd.tolist()
 
     # -- kinematics and energy ----------------------------------------------------------------
 
@@ -358,9 +444,7 @@ class Continuum(Plant):
 
     # -- state equation -----------------------------------------------------------------------
 
-    def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
+    def derivatives(self, t: float, x: Sequence[float]) -> list[float]:
         q, qd = x[:6], x[6:]
-        force = (self.actuator_matrix(q) @ self._F + self._tau_dist
-                 - self.coriolis(q, qd) @ qd - self.gravity(q) - self._damping @ qd)
-        qdd = np.linalg.solve(self.mass_matrix(q), force)
-        return np.concatenate([qd, qdd])
+        force = [a + d for a, d in zip(self.actuator_force(q, self._F.tolist()), self._tau_dist.tolist())]
+        return [*qd, *self.joint_acceleration(q, qd, force)]
