@@ -22,6 +22,7 @@ from controller_models.fuzzy import (
     Mamdani,
     Trapezoidal,
     Triangular,
+    centroid_weights,
     format_centres,
     gaussian,
     gaussian_nzp,
@@ -371,6 +372,113 @@ def test_activation_and_batching():
         assert np.count_nonzero(w[k]) <= 4
         assert float(engine.infer(x1[k], x2[k])) == pytest.approx(u[k], abs=1e-14)
     assert float(engine.infer(9.0, -0.1)) == float(engine.infer(6.0, -0.1))  # saturation
+
+
+def dense_mamdani(engine, x1, x2, centres=None, chunk=32):
+    """The dense engine the sparse one replaced, written out: every rule of the table fires
+    with min(mu_i, mu_j) (zero or not), clips its set on the whole output grid, the max
+    over all rules is defuzzified with the centre-of-area weights. Returns (u, activation)."""
+    x1, x2 = np.broadcast_arrays(np.asarray(x1, dtype=float), np.asarray(x2, dtype=float))
+    shape = x1.shape
+    mu1, mu2 = engine.first.memberships(x1.ravel()), engine.second.memberships(x2.ravel())
+    activation = np.minimum(mu1[:, :, None], mu2[:, None, :])
+    if centres is not None:
+        centres = np.broadcast_to(np.asarray(centres, dtype=float), activation.shape)
+    label_sets = engine.output.memberships(engine.y).T[engine.rules.indices] if centres is None else None
+    aggregate = np.empty((len(activation), len(engine.y)))
+    for start in range(0, len(activation), chunk):
+        part = slice(start, start + chunk)
+        sets = label_sets if centres is None else engine.consequent_shape(engine.y - centres[part, ..., None])
+        aggregate[part] = np.minimum(activation[part, ..., None], sets).max(axis=(1, 2))
+    if engine.defuzzification == "centroid":
+        area, moment = (aggregate @ w for w in centroid_weights(engine.y))
+    else:
+        area, moment = aggregate.sum(axis=1), aggregate @ engine.y
+    middle = 0.5 * sum(engine.output.universe)
+    u = np.where(area > 0.0, moment / np.where(area > 0.0, area, 1.0), middle)
+    return u.reshape(shape), activation.reshape(shape + engine.shape)
+
+
+def special_inputs(variable, rng, n_random):
+    """Every peak and breakpoint, the universe's edges and beyond, points just off them, and
+    random points (some outside the universe)."""
+    lo, hi = variable.universe
+    points = {lo, hi, lo - 1.0, hi + 1.0, -1e9, 1e9}
+    for mf in variable.terms.values():
+        for p in (*mf.breakpoints(), mf.centre):
+            points.update((p, p - 1e-12, p + 1e-12, math.nextafter(p, -math.inf), math.nextafter(p, math.inf)))
+    span = hi - lo
+    return np.concatenate([sorted(points), rng.uniform(lo - 0.1 * span, hi + 0.1 * span, n_random)])
+
+
+def partitions():
+    """Input/output variables: the papers' evenly spaced triangles, uneven trapezoids with
+    vertical sides, all-Gaussian and mixed sets."""
+    uneven = LinguisticVariable("x", (-2.0, 3.0), {
+        "A": Trapezoidal(-2.0, -2.0, -1.5, -0.5), "B": Triangular(-1.0, 0.0, 0.2),
+        "C": Trapezoidal(0.0, 0.5, 1.0, 1.0), "D": Trapezoidal(0.9, 1.2, 3.0, 3.0),
+        "E": Trapezoidal(3.0, 3.0, 3.5, 4.0)})  # non-zero in the universe only at its upper edge
+    mixed = LinguisticVariable("m", (-3.0, 3.0), {
+        "L": Triangular(-3.0, -3.0, 0.0), "G": Gaussian(0.0, 0.8), "R": Triangular(0.0, 3.0, 3.0)})
+    return {
+        "13 levels": (thirteen_levels("e"), thirteen_levels("ec"), thirteen_levels("U")),
+        "7 levels": (seven_levels("e", (-1.0, 1.0)), seven_levels("de", (-1.0, 1.0)), seven_levels("u", (-1.0, 1.0))),
+        "uneven": (uneven, thirteen_levels("ec", (-1.0, 2.0)), uneven),
+        "gaussian": (gaussian_nzp("a", 1.0, 0.6), mixed, gaussian_nzp("u", 2.0, 0.7)),
+    }
+
+
+@pytest.mark.parametrize("name", list(partitions()))
+def test_active_terms_are_the_non_zero_memberships_in_term_order(name):
+    rng = np.random.default_rng(3)
+    for variable in partitions()[name]:
+        for x in special_inputs(variable, rng, 200):
+            expected = [(k, mu) for k, mu in enumerate(variable.memberships(x).tolist()) if mu > 0.0]
+            active = variable.active_terms(float(x))
+            assert [k for k, _ in active] == [k for k, _ in expected]
+            np.testing.assert_allclose([mu for _, mu in active], [mu for _, mu in expected], rtol=1e-15)
+    assert thirteen_levels("e").active_terms(math.nan) == []
+
+
+@pytest.mark.parametrize("name", list(partitions()))
+@pytest.mark.parametrize("defuzzification", ["centroid", "sum"])
+def test_sparse_inference_equals_the_dense_engine(name, defuzzification):
+    """Inferring over the fired rules only gives the dense engine's numbers (1e-12), with
+    label and numeric consequents, on peaks, breakpoints, edges and random inputs."""
+    first, second, output = partitions()[name]
+    rng = np.random.default_rng(sum(map(ord, name)))
+    table = random_table(rng, output.labels, len(first), len(second))
+    engine = Mamdani(first, second, output, table, defuzzification=defuzzification)
+    specials1, specials2 = special_inputs(first, rng, 40), special_inputs(second, rng, 40)
+    x1 = np.concatenate([specials1, rng.choice(specials1, 4 * len(specials2))])
+    x2 = np.concatenate([rng.choice(specials2, len(specials1)), np.repeat(specials2, 4)])
+    expected, activation = dense_mamdani(engine, x1, x2)
+    ours, our_activation = engine.infer(x1, x2, return_activation=True)
+    np.testing.assert_allclose(ours, expected, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(our_activation, activation, rtol=0.0, atol=1e-15)
+    lo, hi = output.universe
+    shared = rng.uniform(lo, hi, engine.shape)
+    np.testing.assert_allclose(engine.infer(x1, x2, shared), dense_mamdani(engine, x1, x2, shared)[0],
+                               rtol=0.0, atol=1e-12)
+    own = rng.uniform(lo, hi, (len(x1),) + engine.shape)
+    np.testing.assert_allclose(engine.infer(x1, x2, own), dense_mamdani(engine, x1, x2, own)[0],
+                               rtol=0.0, atol=1e-12)
+
+
+def test_sparse_inference_keeps_batch_shapes_and_reports_nan_inputs():
+    rng = np.random.default_rng(5)
+    engine = Mamdani(thirteen_levels("e"), thirteen_levels("ec"), thirteen_levels("U"),
+                     random_table(rng, LABELS_13, 13, 13))
+    x1, x2 = rng.uniform(-7.0, 7.0, (2, 1)), rng.uniform(-7.0, 7.0, 3)
+    u, activation = engine.infer(x1, x2, return_activation=True)
+    expected, dense_activation = dense_mamdani(engine, x1, x2)
+    assert u.shape == (2, 3) and activation.shape == (2, 3, 13, 13)
+    np.testing.assert_allclose(u, expected, atol=1e-12)
+    np.testing.assert_array_equal(activation, dense_activation)
+    assert engine.infer([], []).shape == (0,)
+    u = engine.infer([0.5, math.nan, 1.0], [math.nan, 0.2, -1.0])
+    assert math.isnan(u[0]) and math.isnan(u[1])
+    assert u[2] == pytest.approx(float(dense_mamdani(engine, 1.0, -1.0)[0]), abs=1e-12)
 
 
 # -- rule tables ------------------------------------------------------------------------------

@@ -28,15 +28,20 @@ Inputs saturate at the edges of their universes. If no rule fires anywhere on th
 universe (possible only with sets that do not cover their universes, or numeric centres
 far outside the output universe), the output is the middle of the output universe.
 
-Speed: only rules (or, with label consequents, output labels) that fire for some pair of
-the batch are aggregated -- with overlapping triangular partitions that is at most four
-rules per pair; with label consequents rules are first grouped by output label (max of
-the activations per label), so the aggregation runs over labels rather than rules. With
-one centre table per item, each item aggregates only its own ``K`` strongest rules
-(``K`` = the largest number of rules firing for any item), so the batch costs one
-``(batch, K, resolution)`` array instead of one inference per item.
+Sparse inference: only the rules whose antecedents both have non-zero membership fire
+(:meth:`~controller_models.fuzzy.variables.LinguisticVariable.active_terms`; with
+overlapping triangular partitions at most 2 x 2 per input pair), and only those are
+aggregated; a rule that does not fire has activation 0 and clips its consequent to 0, so
+leaving it out of the max changes nothing. Finding the fired rules is done on Python
+floats per input pair; clipping, aggregating on the output grid and the two dot products
+are numpy, once for the whole batch (a fixed number of numpy calls whatever the batch size:
+their per-call cost, about a microsecond, is what a 13 x 13 table costs otherwise).
+With label consequents, the rules of one pair that share an output label are merged first
+(max of their activations), as the max-aggregation allows.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -122,9 +127,11 @@ class Mamdani:
         self.y = np.linspace(*output.universe, int(resolution))
         self.defuzzification = defuzzification
         if defuzzification == "centroid":
-            self._area_weights, self._moment_weights = centroid_weights(self.y)
+            area_weights, moment_weights = centroid_weights(self.y)
         else:
-            self._area_weights, self._moment_weights = np.ones_like(self.y), self.y.copy()
+            area_weights, moment_weights = np.ones_like(self.y), self.y.copy()
+        self._weights = np.column_stack([area_weights, moment_weights])
+        """(area, moment) weights: ``aggregate @ _weights`` gives both sums of the centre of area."""
         self._fallback = 0.5 * (output.universe[0] + output.universe[1])
         if consequent_shape is None:
             middle = self._fallback
@@ -139,11 +146,8 @@ class Mamdani:
         """Replace the label consequents (validated against the output's terms)."""
         table = parse_rule_table(rules, self.output.labels, self.shape)
         self.rules = table
-        flat = table.indices.ravel()
-        self._label_order = np.argsort(flat, kind="stable")
-        used, starts = np.unique(flat[self._label_order], return_index=True)
-        self._label_starts = starts
-        self._label_sets = self.output.memberships(self.y)[:, used].T.copy()
+        self._rule_label_list = table.indices.ravel().tolist()
+        self._label_sets = self.output.memberships(self.y).T.copy()
 
     def rule_centres(self) -> np.ndarray:
         """The label table as numeric centres (centres of the output terms), shape (n1, n2)."""
@@ -175,51 +179,74 @@ class Mamdani:
         Returns
         -------
         u : numpy.ndarray
-            Output, shape of the broadcast inputs (0-d for scalars).
+            Output, shape of the broadcast inputs (0-d for scalars). NaN for a NaN input.
         activation : numpy.ndarray, shape (..., n1, n2)
             Only if ``return_activation``.
         """
-        x1, x2 = np.broadcast_arrays(np.asarray(x1, dtype=float), np.asarray(x2, dtype=float))
+        x1, x2 = np.asarray(x1, dtype=float), np.asarray(x2, dtype=float)
+        if x1.shape != x2.shape:
+            x1, x2 = np.broadcast_arrays(x1, x2)
         batch_shape = x1.shape
-        weights = self.activation(x1.ravel(), x2.ravel())
-        flat = weights.reshape(weights.shape[0], -1)
+        firsts, seconds = x1.ravel().tolist(), x2.ravel().tolist()
+        pairs = len(firsts)
+        if not pairs:
+            u = np.zeros(batch_shape)
+            return (u, np.zeros(batch_shape + self.shape)) if return_activation else u
+        nan_pairs = [k for k, (a, b) in enumerate(zip(firsts, seconds)) if a != a or b != b]
+        for k in nan_pairs:  # infer anything, report NaN
+            firsts[k] = seconds[k] = 0.0
+        rules, weights, width = self._fired_rules(firsts, seconds)
         if centres is None:
-            aggregate = self._aggregate_labels(flat)
+            if self.rules is None:
+                raise ParameterError("Mamdani: no label rule table set; pass numeric centres")
+            labels = self._rule_label_list
+            sets = self._label_sets.take([labels[r] for r in rules], axis=0)
         else:
-            aggregate = self._aggregate_centres(flat, centres, batch_shape)
-        area = aggregate @ self._area_weights
-        moment = aggregate @ self._moment_weights
-        u = np.full(area.shape, self._fallback)
-        np.divide(moment, area, out=u, where=area > 0.0)
-        u = u.reshape(batch_shape)
+            centres = np.asarray(centres, dtype=float)
+            if centres.shape == self.shape:
+                rule_centres = centres.take(rules)
+            elif centres.shape == batch_shape + self.shape:
+                owner = [k for k in range(pairs) for _ in range(width)]
+                rule_centres = centres.reshape(pairs, -1)[owner, rules]
+            else:
+                raise ParameterError(
+                    f"Mamdani: centres must have shape {self.shape} (one table) or "
+                    f"{batch_shape + self.shape} (one table per input pair), got {centres.shape}")
+            sets = self.consequent_shape(self.y - rule_centres[:, None])
+        # max over each pair's rules of min(activation, consequent set), then the centre of area
+        clipped = np.minimum(np.array(weights).reshape(pairs, width, 1), sets.reshape(pairs, width, -1))
+        aggregate = clipped[:, 0] if width == 1 else np.maximum.reduce(clipped, axis=1)
+        u = [moment / area if area > 0.0 else self._fallback
+             for area, moment in np.dot(aggregate, self._weights).tolist()]
+        for k in nan_pairs:
+            u[k] = math.nan
+        u = np.array(u).reshape(batch_shape)
         if return_activation:
-            return u, weights.reshape(batch_shape + self.shape)
+            activation = np.zeros((pairs, self.shape[0] * self.shape[1]))
+            fired = [(k // width, r, w) for k, (r, w) in enumerate(zip(rules, weights)) if w > 0.0]
+            owners, flat_rules, values = zip(*fired)
+            activation[owners, flat_rules] = values
+            activation[nan_pairs] = math.nan
+            return u, activation.reshape(batch_shape + self.shape)
         return u
 
-    def _aggregate_labels(self, flat: np.ndarray) -> np.ndarray:
-        if self.rules is None:
-            raise ParameterError("Mamdani: no label rule table set; pass numeric centres")
-        per_label = np.maximum.reduceat(flat[:, self._label_order], self._label_starts, axis=1)
-        active = np.flatnonzero(per_label.max(axis=0) > 0.0)
-        clipped = np.minimum(per_label[:, active, None], self._label_sets[active][None, :, :])
-        return clipped.max(axis=1)
-
-    def _aggregate_centres(self, flat: np.ndarray, centres: ArrayLike,
-                           batch_shape: tuple[int, ...]) -> np.ndarray:
-        centres = np.asarray(centres, dtype=float)
-        if centres.shape == self.shape:
-            active = np.flatnonzero(flat.max(axis=0) > 0.0)
-            sets = self.consequent_shape(self.y[None, :] - centres.ravel()[active, None])
-            clipped = np.minimum(flat[:, active, None], sets[None, :, :])
-            return clipped.max(axis=1)
-        if centres.shape != batch_shape + self.shape:
-            raise ParameterError(
-                f"Mamdani: centres must have shape {self.shape} (one table) or "
-                f"{batch_shape + self.shape} (one table per input pair), got {centres.shape}")
-        per_item = centres.reshape(flat.shape)
-        strongest = max(1, int(np.count_nonzero(flat, axis=1).max(initial=0)))
-        # the `strongest` largest activations of each item hold every rule that fires for it
-        rules = np.argpartition(flat, flat.shape[1] - strongest, axis=1)[:, flat.shape[1] - strongest:]
-        items = np.arange(flat.shape[0])[:, None]
-        sets = self.consequent_shape(self.y - per_item[items, rules][:, :, None])
-        return np.minimum(flat[items, rules][:, :, None], sets).max(axis=1)
+    def _fired_rules(self, firsts: list[float], seconds: list[float]) -> tuple[list[int], list[float], int]:
+        """The rules that fire for each input pair, pair after pair: flat rule index
+        ``i n2 + j`` and activation ``min(mu_i, mu_j) > 0``, ``width`` per pair (the most
+        rules fired by one pair; shorter rows repeat their last rule at activation 0, which
+        clips its set to 0 and changes no maximum). The inputs must not be NaN."""
+        first, second, n2 = self.first, self.second, self.shape[1]
+        active = [(first.active_terms(a), second.active_terms(b)) for a, b in zip(firsts, seconds)]
+        width = max([len(terms1) * len(terms2) for terms1, terms2 in active])
+        rules, weights = [], []
+        for terms1, terms2 in active:
+            for i, mu1 in terms1:
+                row = i * n2
+                for j, mu2 in terms2:
+                    rules.append(row + j)
+                    weights.append(mu1 if mu1 < mu2 else mu2)
+            padding = width - len(terms1) * len(terms2)
+            if padding:
+                rules.extend([rules[-1]] * padding)
+                weights.extend([0.0] * padding)
+        return rules, weights, width

@@ -82,9 +82,10 @@ def trapezoidal(x: ArrayLike, a: float, b: float, c: float, d: float) -> np.ndar
         Membership degrees in [0, 1], same shape as ``x``.
     """
     x = np.asarray(x, dtype=float)
-    rise = np.where(x >= b, 1.0, (x - a) / (b - a) if b > a else 0.0)
-    fall = np.where(x <= c, 1.0, (d - x) / (d - c) if d > c else 0.0)
-    return np.clip(np.minimum(rise, fall), 0.0, 1.0)
+    # each side's line (>= 1 beyond it on the core's side), the lower of the two, clipped
+    rise = (x - a) / (b - a) if b > a else np.where(x >= b, 1.0, 0.0)
+    fall = (d - x) / (d - c) if d > c else np.where(x <= c, 1.0, 0.0)
+    return np.maximum(np.minimum(np.minimum(rise, fall), 1.0), 0.0)
 
 
 def triangular(x: ArrayLike, a: float, b: float, c: float) -> np.ndarray:

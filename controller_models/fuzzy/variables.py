@@ -14,6 +14,8 @@ Convenience constructors build the partitions the seed papers use:
 """
 from __future__ import annotations
 
+import bisect
+import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -114,6 +116,33 @@ class LinguisticVariable:
         if len(self._gauss):
             self.gauss_centres = np.array([mfs[k].c for k in self._gauss], dtype=float)
             self.gauss_sigmas = np.array([mfs[k].sigma for k in self._gauss], dtype=float)
+        self._compile_active_terms()
+
+    def _compile_active_terms(self) -> None:
+        """Lookup table for :meth:`active_terms`: the universe cut at every breakpoint, and
+        for each piece ``[left, right)`` the piecewise-linear terms that can be non-zero on
+        it (on its interior, or at ``left``; on the last piece also at ``right``, the upper
+        edge of the universe)."""
+        lo, hi = self.universe
+        linear = []
+        if len(self._linear):
+            linear = list(zip(self._linear.tolist(), self._a.tolist(), self._b.tolist(),
+                              self._c.tolist(), self._d.tolist()))
+        cuts = sorted({lo, hi, *(p for term in linear for p in term[1:] if lo < p < hi)})
+        mu_at_cuts = self._piecewise_linear(np.array(cuts)[:, None]) if linear else None
+        self._cuts = cuts
+        self._piece_terms = []
+        last = len(cuts) - 2
+        for piece, (left, right) in enumerate(zip(cuts[:-1], cuts[1:])):
+            terms = []
+            for position, (k, a, b, c, d) in enumerate(linear):
+                if ((a < right and d > left) or mu_at_cuts[piece, position] > 0.0
+                        or (piece == last and mu_at_cuts[piece + 1, position] > 0.0)):
+                    terms.append((k, b, c, float(self._rise[position]), float(self._fall[position])))
+            self._piece_terms.append(terms)
+        self._gauss_terms = (list(zip(self._gauss.tolist(), self.gauss_centres.tolist(),
+                                      self.gauss_sigmas.tolist())) if len(self._gauss) else [])
+        self._mixed = bool(linear) and bool(self._gauss_terms)
 
     def __repr__(self) -> str:
         return f"LinguisticVariable({self.name!r}, {self.universe}, labels={self.labels})"
@@ -159,6 +188,36 @@ class LinguisticVariable:
         z = (x - self.gauss_centres) / self.gauss_sigmas
         out[..., self._gauss] = np.exp(-0.5 * z * z)
         return out
+
+    def active_terms(self, x: float) -> list[tuple[int, float]]:
+        """The terms with non-zero membership at one (saturated) input, as ``(index, mu)``.
+
+        The same numbers as the non-zero entries of :meth:`memberships`, in term order,
+        computed on Python floats for only the terms whose support contains ``x`` (at most
+        two for an evenly spaced partition): what sparse inference needs, at a fraction of
+        the cost of evaluating every term with numpy. A NaN input gives ``[]``.
+        """
+        lo, hi = self.universe
+        x = lo if x <= lo else hi if x >= hi else x
+        if x != x:
+            return []
+        piece = bisect.bisect_right(self._cuts, x) - 1
+        if piece == len(self._piece_terms):  # x == hi
+            piece -= 1
+        active = []
+        for k, b, c, rise, fall in self._piece_terms[piece]:
+            mu = min((x - b) * rise, (c - x) * fall) + 1.0  # as _piecewise_linear
+            if mu > 0.0:
+                active.append((k, 1.0 if mu > 1.0 else mu))
+        if self._gauss_terms:
+            for k, centre, sigma in self._gauss_terms:
+                z = (x - centre) / sigma
+                mu = math.exp(-0.5 * z * z)
+                if mu > 0.0:
+                    active.append((k, mu))
+            if self._mixed:
+                active.sort()
+        return active
 
     def _piecewise_linear(self, x: np.ndarray) -> np.ndarray:
         # Each side as 1 + signed distance past the core times its slope, then clipped:
