@@ -9,6 +9,7 @@ a simple plant for trying out controllers.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import ClassVar
 
 import numpy as np
@@ -25,15 +26,17 @@ class MassSpringDamper(Plant):
         super().setup()
         self._force = self.input["tau"]
         self._dist = self.input["tau_dist"]
+        self._axes = list(zip(self.p.m.tolist(), self.p.c.tolist(), self.p.k.tolist()))
 
     def initial_state(self) -> np.ndarray:
         return np.concatenate([self.p.q0, self.p.qd0])
 
-    def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
+    def derivatives(self, t: float, x: Sequence[float]) -> list[float]:
         n = self.axes
         q, qd = x[:n], x[n:]
-        qdd = (self._force + self._dist - self.p.c * qd - self.p.k * q) / self.p.m
-        return np.concatenate([qd, qdd])
+        qdd = [(f + d - c * v - k * position) / m for (m, c, k), f, d, position, v in zip(
+            self._axes, self._force.tolist(), self._dist.tolist(), q, qd)]
+        return [*qd, *qdd]
 
     def energy(self, x: np.ndarray) -> float:
         """Kinetic plus spring energy."""
