@@ -212,6 +212,46 @@ def test_dynamics_match_pinocchio():
         np.testing.assert_allclose(ours[order], nle, atol=1e-11)
 
 
+def test_forward_and_inverse_dynamics_match_pinocchio_aba_and_rnea():
+    """The scalar hot path: joint_acceleration (the state equation) against Pinocchio's ABA
+    and inverse_dynamics against RNEA, with the springs and dampers (which Pinocchio does
+    not model) added as generalized forces from the matrix forms."""
+    pin = pytest.importorskip("pinocchio")
+    robot = Continuum()
+    p = robot.p
+    model = pin.Model()
+    parent = 0
+    for i, (mass, rod) in enumerate(zip((p.m1, p.m2, p.m3), (p.I1, p.I2, p.I3))):
+        joint = model.addJoint(parent, pin.JointModelPZ(), pin.SE3.Identity(), f"s{i + 1}")
+        model.appendBodyToJoint(joint, pin.Inertia(mass, np.zeros(3), np.zeros((3, 3))), pin.SE3.Identity())
+        parent = model.addJoint(joint, pin.JointModelRY(), pin.SE3.Identity(), f"th{i + 1}")
+        model.appendBodyToJoint(parent, pin.Inertia(0.0, np.zeros(3), np.diag([0.0, rod, 0.0])),
+                                pin.SE3.Identity())
+    model.gravity.linear = np.array([0.0, 0.0, p.g])
+    data = model.createData()
+    order = [0, 3, 1, 4, 2, 5]
+    rng = np.random.default_rng(RNG_SEED + 7)
+    for q in random_configurations(robot, 20):
+        qd, qdd = rng.normal(size=6), rng.normal(size=6)
+        elastic = robot.spring_force(q) + robot.friction(qd)
+        rigid = np.empty(6)
+        rigid[order] = pin.rnea(model, data, q[order], qd[order], qdd[order])
+        np.testing.assert_allclose(robot.inverse_dynamics(q, qd, qdd), rigid + elastic, atol=1e-11)
+        force = rng.normal(scale=5.0, size=6)
+        expected = np.empty(6)
+        expected[order] = pin.aba(model, data, q[order], qd[order], (force - elastic)[order])
+        np.testing.assert_allclose(robot.joint_acceleration(q, qd, force), expected, rtol=1e-9, atol=1e-9)
+
+
+def test_actuator_force_is_the_actuator_matrix_times_the_forces():
+    robot = Continuum()
+    rng = np.random.default_rng(RNG_SEED + 8)
+    for q in random_configurations(robot, 20):
+        forces = rng.normal(scale=10.0, size=6)
+        np.testing.assert_allclose(robot.actuator_force(q, forces), robot.actuator_matrix(q) @ forces,
+                                   rtol=1e-13, atol=1e-13)
+
+
 def test_generalized_forces_match_virtual_work():
     robot = Continuum()
     rng = np.random.default_rng(RNG_SEED + 5)

@@ -119,6 +119,22 @@ def test_dynamics_agree_with_pinocchio(links):
         assert np.allclose(A @ qdd, pa, atol=1e-9)
 
 
+def test_inverse_dynamics_agrees_with_pinocchio_rnea_and_inverts_joint_acceleration():
+    arm = RevoluteArm(J=0.7, m1=9.0, m2=15.0, fv=0.0)
+    model = pinocchio_arm(arm)
+    data = model.createData()
+    A = ABSOLUTE_TO_RELATIVE
+    rough = RevoluteArm(fv=(3.0, 5.0, 7.0))
+    for q, qd in random_state(8):
+        qdd = RNG.uniform(-10.0, 10.0, 3)
+        tau = A.T @ pin.rnea(model, data, A @ q, A @ qd, A @ qdd)
+        assert np.allclose(arm.inverse_dynamics(q, qd, qdd), tau, atol=1e-9)
+        tau = rough.inverse_dynamics(q, qd, qdd)
+        assert np.allclose(rough.joint_acceleration(q, qd, tau), qdd, atol=1e-9)
+        assert np.allclose(tau, rough.mass_matrix(q) @ qdd + rough.coriolis(q, qd) @ qd
+                           + rough.gravity(q) + rough.friction(qd), atol=1e-9)
+
+
 def test_forward_kinematics_matches_pinocchio_tip():
     arm = RevoluteArm(l1=0.8, l2=0.6)
     model = pinocchio_arm(arm)

@@ -102,6 +102,25 @@ def test_forward_dynamics_agree_with_pinocchio_aba():
         np.testing.assert_allclose(qdd, pin.aba(model, data, q, qd, tau), rtol=1e-9, atol=1e-9)
 
 
+def test_inverse_dynamics_and_bias_force_agree_with_pinocchio_rnea():
+    """The scalar hot path (what computed torque evaluates) against Pinocchio's RNEA, and
+    the viscous friction on top of it against the matrix forms."""
+    arm = Scara()
+    pin, model, data = pinocchio_scara(arm)
+    for q, qd in random_states(10):
+        qdd = RNG.uniform(-5.0, 5.0, 3)
+        np.testing.assert_allclose(arm.inverse_dynamics(q, qd, qdd), pin.rnea(model, data, q, qd, qdd),
+                                   rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(arm.bias_force(q, qd), pin.rnea(model, data, q, qd, np.zeros(3)),
+                                   rtol=1e-10, atol=1e-10)
+    rough = Scara(fv=[0.3, 0.2, 0.1])
+    for q, qd in random_states(5):
+        qdd = RNG.uniform(-5.0, 5.0, 3)
+        tau = rough.mass_matrix(q) @ qdd + rough.coriolis(q, qd) @ qd + rough.gravity(q) + rough.friction(qd)
+        np.testing.assert_allclose(rough.inverse_dynamics(q, qd, qdd), tau, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(rough.joint_acceleration(q, qd, tau), qdd, rtol=1e-10, atol=1e-10)
+
+
 def test_bad_parameters_are_clear_errors():
     with pytest.raises(ParameterError, match="m1 = -1 is below its minimum 0"):
         Scara(m1=-1.0)
