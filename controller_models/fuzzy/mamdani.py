@@ -236,17 +236,22 @@ class Mamdani:
         rules fired by one pair; shorter rows repeat their last rule at activation 0, which
         clips its set to 0 and changes no maximum). The inputs must not be NaN."""
         first, second, n2 = self.first, self.second, self.shape[1]
-        active = [(first.active_terms(a), second.active_terms(b)) for a, b in zip(firsts, seconds)]
-        width = max([len(terms1) * len(terms2) for terms1, terms2 in active])
-        rules, weights = [], []
-        for terms1, terms2 in active:
-            for i, mu1 in terms1:
+        rules, weights, ends = [], [], []
+        for a, b in zip(firsts, seconds):
+            terms2 = second.active_terms(b)
+            for i, mu1 in first.active_terms(a):
                 row = i * n2
                 for j, mu2 in terms2:
                     rules.append(row + j)
                     weights.append(mu1 if mu1 < mu2 else mu2)
-            padding = width - len(terms1) * len(terms2)
-            if padding:
-                rules.extend([rules[-1]] * padding)
-                weights.extend([0.0] * padding)
+            ends.append(len(rules))
+        starts = [0, *ends[:-1]]
+        width = max(end - start for start, end in zip(starts, ends))
+        if len(rules) != width * len(ends):
+            padded_rules, padded_weights = [], []
+            for start, end in zip(starts, ends):
+                padding = width - (end - start)
+                padded_rules += rules[start:end] + [rules[end - 1]] * padding
+                padded_weights += weights[start:end] + [0.0] * padding
+            rules, weights = padded_rules, padded_weights
         return rules, weights, width

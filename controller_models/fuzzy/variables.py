@@ -198,15 +198,18 @@ class LinguisticVariable:
         the cost of evaluating every term with numpy. A NaN input gives ``[]``.
         """
         lo, hi = self.universe
-        x = lo if x <= lo else hi if x >= hi else x
-        if x != x:
-            return []
-        piece = bisect.bisect_right(self._cuts, x) - 1
-        if piece == len(self._piece_terms):  # x == hi
+        if not lo < x < hi:  # on or beyond an edge (saturate), or NaN
+            if x != x:
+                return []
+            x = lo if x <= lo else hi
+        cuts = self._cuts
+        piece = bisect.bisect_right(cuts, x) - 1
+        if piece == len(cuts) - 1:  # x == hi: the last piece
             piece -= 1
         active = []
         for k, b, c, rise, fall in self._piece_terms[piece]:
-            mu = min((x - b) * rise, (c - x) * fall) + 1.0  # as _piecewise_linear
+            up, down = (x - b) * rise, (c - x) * fall  # as _piecewise_linear
+            mu = (up if up < down else down) + 1.0
             if mu > 0.0:
                 active.append((k, 1.0 if mu > 1.0 else mu))
         if self._gauss_terms:
