@@ -395,7 +395,8 @@ class Plant(Model):
 
     The state ``self.x`` is a float array updated in place (its identity does not change);
     inside :meth:`advance` the integrator works on it as a list of Python floats, which
-    for a handful of states is several times cheaper than numpy arithmetic.
+    for a handful of states is several times cheaper than numpy arithmetic. A motion that
+    leaves the range of floats (a diverged run) leaves a NaN state, for the master to report.
     """
 
     kind = "plant"
@@ -439,9 +440,31 @@ class Plant(Model):
         n = self._substeps
         h = dt / n
         x = self.x.tolist()
-        for k in range(n):
-            x = self._step(self.derivatives, t + k * h, x, h)
+        try:
+            for k in range(n):
+                x = self._step(self.derivatives, t + k * h, x, h)
+        except (ValueError, ArithmeticError) as error:
+            if not _left_float_range(error):
+                raise
+            x = [math.nan] * len(x)
+        if not math.isfinite(sum(x)):
+            x = [math.nan] * len(x)
         self.x[:] = x
+
+
+def _left_float_range(error: Exception) -> bool:
+    """Whether ``error`` is how Python float arithmetic reports a motion that has diverged
+    (``math.cos(inf)``, an overflow, a division by a zero that NaN or inf produced).
+
+    numpy arithmetic would have returned inf or NaN there; :meth:`Plant.advance` sets the
+    state to NaN instead, so that the master's check of non-finite outputs names the variable
+    and the time, as it does for any diverged run (a plant's own ParameterError is raised).
+    """
+    if isinstance(error, ParameterError):
+        return False
+    if isinstance(error, ValueError):
+        return str(error) == "math domain error"
+    return isinstance(error, (OverflowError, ZeroDivisionError))
 
 
 class Source(Model):
