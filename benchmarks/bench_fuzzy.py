@@ -1,8 +1,11 @@
 """Per-inference cost of the fuzzy engine, side by side with scikit-fuzzy in one process.
 
-Rerun::
+Rerun (from the root of a checkout, with its virtual environment)::
 
-    cd /work/main && /work/venv/bin/python benchmarks/bench_fuzzy.py
+    python benchmarks/bench_fuzzy.py
+
+The engine before and after sparse inference (issue 11) is compared in
+``benchmarks/bench_models.py``; this script sets it against scikit-fuzzy.
 
 Cases (13 x 13 rule base of random labels over NE ... PE, universes (-6, 6), output
 discretised with 241 points in both engines):
@@ -12,7 +15,8 @@ discretised with 241 points in both engines):
   ``defuzz(..., 'centroid')``), sets sampled once outside the timed loop. (``skfuzzy.control``
   needs networkx, which is not installed; its per-call overhead is larger still.)
 * ``Mamdani.infer`` on a batch of 3 pairs (one per joint) vs 3 scikit-fuzzy inferences.
-* the same with numeric consequent centres (the self-learning controller's mode);
+* the same with one numeric consequent table shared by the batch, and with one table per
+  pair and the activations returned (the self-learning controller's call);
 * ``FuzzyBasis`` (seed 004: 3 inputs x 3 Gaussian sets = 27 rules) vs eq. (5) evaluated
   rule by rule with scikit-fuzzy's ``gaussmf``.
 
@@ -65,6 +69,8 @@ def main() -> None:
     ours_batch = best(lambda: engine.infer(xs1, xs2), 2000)
     theirs_batch = best(lambda: [skfuzzy_infer(a, b) for a, b in zip(xs1, xs2)], 10)
     ours_numeric = best(lambda: engine.infer(xs1, xs2, centres), 2000)
+    per_pair = np.stack([centres] * 3)
+    ours_per_pair = best(lambda: engine.infer(xs1, xs2, per_pair, return_activation=True), 2000)
 
     basis = FuzzyBasis([gaussian_nzp(f"q{i}", xc=5.0, sigma=1.0) for i in (1, 2, 3)])
     q = np.array([0.3, -0.4, 0.05])
@@ -83,6 +89,7 @@ def main() -> None:
         ("Mamdani 13x13 COA, 1 pair", ours, theirs),
         ("Mamdani 13x13 COA, batch of 3 pairs", ours_batch, theirs_batch),
         ("Mamdani 13x13 numeric centres, batch of 3", ours_numeric, theirs_batch),
+        ("  same, one table per pair + activations", ours_per_pair, theirs_batch),
         ("zeta(x), 3 inputs x 3 Gaussian sets (27 rules)", zeta_ours, zeta_naive),
     ]
     print(f"{'case':48s} {'robocosim':>12s} {'reference':>12s} {'ratio':>8s}")

@@ -1,0 +1,227 @@
+"""Per-step cost of each model family, before (the main branch) and after (this tree), side by side.
+
+Rerun (from the root of a robocosim checkout, with its virtual environment)::
+
+    python benchmarks/bench_models.py                    # before = merge base of HEAD and main
+    python benchmarks/bench_models.py --before-rev f59432c --reps 5
+    python benchmarks/bench_models.py --before /tmp/perf-before   # an existing copy of the old tree
+
+The "before" tree is extracted with ``git archive <rev>`` into a temporary directory. Each
+measurement runs in a child process that imports either that tree (first on ``PYTHONPATH``)
+or this one; the children alternate ``reps`` times, so both see the same machine load, and
+every figure is the best over the repetitions (each child also takes the best of a few
+internal repeats). Times are CPU seconds of the child (``time.process_time``), so a
+machine shared with other jobs inflates them less than wall time would.
+
+Cases (µs per communication step, or per call for the fuzzy engine):
+
+* ``seed004 sim1``: reference + computed torque + SCARA, 1 ms, RK4 (seed004_scara/sim1);
+* ``seed003 basic``: Cartesian reference + basic FLC + torque-driven arm at 0.1 ms,
+  trapezoidal (seed003_table5_3/basic_T1);
+* ``seed001 bsc`` / ``seed001 fbsc``: step of the continuum robot with backstepping / fuzzy
+  backstepping, 1 ms, RK4 (seed001_continuum/bsc, fbsc);
+
+each as ``native`` (``cosim.master.simulate(system, backend="native")``, recording included)
+and as ``models`` (the same model objects in a bare Gauss-Seidel loop: evaluate, copy the
+connected outputs into the inputs, advance -- no master, no recording). And the Mamdani
+engine on the 13 x 13 table of ``bench_fuzzy.py`` (random labels): one input pair, a batch
+of 3, a batch of 3 with one shared numeric consequent table, a batch of 3 with one table per
+pair and the activations returned (the self-learning FLC's call).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+SIMULATION_CASES = {
+    # label: (scenario, case, simulated seconds)
+    "seed004 sim1": ("seed004_scara", "sim1", 2.0),
+    "seed003 basic": ("seed003_table5_3", "basic_T1", 0.3),
+    "seed001 bsc": ("seed001_continuum", "bsc", 2.0),
+    "seed001 fbsc": ("seed001_continuum", "fbsc", 2.0),
+}
+INTERNAL_REPEATS = 3
+
+
+def best_cpu_time(function, count: int, repeats: int = INTERNAL_REPEATS) -> float:
+    """Best CPU seconds per unit over ``repeats`` calls of ``function`` (which does ``count`` units)."""
+    best = float("inf")
+    for _ in range(repeats):
+        started = time.process_time()
+        function()
+        best = min(best, (time.process_time() - started) / count)
+    return best
+
+
+def _system(scenario: str, case: str, stop_time: float):
+    from cosim.scenario import load_scenario
+    from cosim.system import system_from_dict
+
+    data = load_scenario(scenario).cases[case].system
+    data["experiment"]["stop_time"] = stop_time
+    return system_from_dict(data)
+
+
+def bare_loop(system):
+    """A function running ``system``'s models in a bare Gauss-Seidel loop (no master)."""
+    from cosim.catalog import get_model
+
+    models = {name: get_model(spec.model).from_scalars(spec.parameters)
+              for name, spec in system.components.items()}
+    outputs = {name: {s: k for k, s in enumerate(n for port in m.outputs for n in port.scalar_names())}
+               for name, m in models.items()}
+    inputs = {name: {s: k for k, s in enumerate(n for port in m.inputs for n in port.scalar_names())}
+              for name, m in models.items()}
+    pairs: dict[tuple[str, str], tuple[list[int], list[int]]] = {}
+    for connection in system.connections:
+        (src, out), (dst, inp) = connection.source, connection.target
+        source_index, target_index = pairs.setdefault((src, dst), ([], []))
+        source_index.append(outputs[src][out])
+        target_index.append(inputs[dst][inp])
+    links = {name: [(models[src].y, np.array(si), models[dst].u, np.array(ti))
+                    for (src, dst), (si, ti) in pairs.items() if dst == name] for name in models}
+    state_driven = [m for m in models.values() if not m.feedthrough]
+    feedthrough = [name for name, m in models.items() if m.feedthrough]
+    last = [name for name, m in models.items() if not m.feedthrough]
+    everything = list(models.values())
+    h, t0, n = float(system.step), float(system.start_time), system.steps
+
+    def run() -> None:
+        for m in everything:
+            m.reset(t0)
+        for k in range(n):
+            t = t0 + k * h
+            for m in state_driven:
+                m.evaluate(t)
+            for name in feedthrough:
+                for y, si, u, ti in links[name]:
+                    u[ti] = y[si]
+                models[name].evaluate(t)
+            for name in last:
+                for y, si, u, ti in links[name]:
+                    u[ti] = y[si]
+            for m in everything:
+                m.advance(t, h)
+
+    return run, n
+
+
+def measure_simulations() -> dict[str, float]:
+    from cosim.master import simulate
+
+    results = {}
+    for label, (scenario, case, stop_time) in SIMULATION_CASES.items():
+        system = _system(scenario, case, stop_time)
+
+        def native() -> None:
+            recording = simulate(system, backend="native")
+            assert recording.completed, recording.error
+
+        results[f"{label} native"] = best_cpu_time(native, system.steps)
+        run, steps = bare_loop(system)
+        results[f"{label} models"] = best_cpu_time(run, steps)
+    return results
+
+
+def measure_mamdani(count: int = 2000) -> dict[str, float]:
+    from controller_models.fuzzy import LABELS_13, Mamdani, thirteen_levels
+
+    rng = np.random.default_rng(0)
+    table = [[LABELS_13[k] for k in rng.integers(13, size=13)] for _ in range(13)]
+    engine = Mamdani(thirteen_levels("e"), thirteen_levels("ec"), thirteen_levels("U"), table)
+    shared = engine.rule_centres()
+    per_pair = rng.uniform(-6.0, 6.0, size=(3, 13, 13))
+    pairs = [(float(a), float(b)) for a, b in rng.uniform(-7.0, 7.0, size=(count, 2))]
+    batches = [(a, b) for a, b in rng.uniform(-7.0, 7.0, size=(count, 2, 3))]
+
+    def one_pair() -> None:
+        for a, b in pairs:
+            engine.infer(a, b)
+
+    def batch() -> None:
+        for a, b in batches:
+            engine.infer(a, b)
+
+    def batch_shared_centres() -> None:
+        for a, b in batches:
+            engine.infer(a, b, shared)
+
+    def batch_own_centres() -> None:
+        for a, b in batches:
+            engine.infer(a, b, per_pair, return_activation=True)
+
+    return {
+        "Mamdani 13x13 one pair": best_cpu_time(one_pair, count),
+        "Mamdani 13x13 batch of 3": best_cpu_time(batch, count),
+        "Mamdani 13x13 batch of 3, shared centres": best_cpu_time(batch_shared_centres, count),
+        "Mamdani 13x13 batch of 3, own centres + activation": best_cpu_time(batch_own_centres, count),
+    }
+
+
+def child() -> None:
+    results = measure_simulations()
+    results.update(measure_mamdani())
+    print(json.dumps(results))
+
+
+def run_child(tree: Path | None) -> dict[str, float]:
+    """Measurements of a child process importing ``tree`` (None: this checkout)."""
+    env = dict(os.environ)
+    if tree is not None:
+        env["PYTHONPATH"] = str(tree) + os.pathsep + env.get("PYTHONPATH", "")
+    cwd = tree if tree is not None else Path(__file__).resolve().parent.parent
+    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child"], env=env, cwd=cwd,
+                         check=True, capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def default_before_rev(repo: Path) -> str:
+    return subprocess.run(["git", "-C", str(repo), "merge-base", "HEAD", "main"], check=True,
+                          capture_output=True, text=True).stdout.strip()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--reps", type=int, default=3, help="alternating before/after child runs")
+    parser.add_argument("--before-rev", help="git revision of the 'before' tree (default: merge base with main)")
+    parser.add_argument("--before", type=Path, help="an existing copy of the 'before' tree")
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        child()
+        return 0
+    repo = Path(__file__).resolve().parent.parent
+    with tempfile.TemporaryDirectory(prefix="robocosim_before_") as tmp:
+        before_tree = args.before
+        label = str(args.before) if args.before else None
+        if before_tree is None:
+            rev = args.before_rev or default_before_rev(repo)
+            label = rev[:12]
+            archive = subprocess.run(["git", "-C", str(repo), "archive", rev], check=True, capture_output=True)
+            subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
+            before_tree = Path(tmp)
+        best: dict[str, dict[str, float]] = {"before": {}, "after": {}}
+        for _ in range(args.reps):
+            for which, tree in (("before", before_tree), ("after", None)):
+                for case, value in run_child(tree).items():
+                    best[which][case] = min(value, best[which].get(case, float("inf")))
+    print(f"before: {label}   after: {repo} (working tree)   best of {args.reps} alternating runs, "
+          f"CPU time")
+    print(f"{'case':52s} {'before':>10s} {'after':>10s} {'speed-up':>9s}")
+    for case, before in best["before"].items():
+        after = best["after"][case]
+        unit = "us/call" if case.startswith("Mamdani") else "us/step"
+        print(f"{case:52s} {before * 1e6:10.1f} {after * 1e6:10.1f} {before / after:8.1f}x  {unit}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
