@@ -5,6 +5,7 @@ Rerun (from the root of a robocosim checkout, with its virtual environment)::
     python benchmarks/bench_models.py                    # before = merge base of HEAD and main
     python benchmarks/bench_models.py --before-rev f59432c --reps 5
     python benchmarks/bench_models.py --before /tmp/perf-before   # an existing copy of the old tree
+    python benchmarks/bench_models.py --breakdown        # per-model time per step, this tree only
 
 The "before" tree is extracted with ``git archive <rev>`` into a temporary directory. Each
 measurement runs in a child process that imports either that tree (first on ``PYTHONPATH``)
@@ -114,6 +115,35 @@ def bare_loop(system):
     return run, n
 
 
+def breakdown() -> None:
+    """Where a bare-loop step of each case goes: CPU time per step of each model's evaluate
+    and advance (the rest is the loop and the copies between models), this tree only."""
+    for label, (scenario, case, stop_time) in SIMULATION_CASES.items():
+        system = _system(scenario, case, stop_time)
+        run, steps = bare_loop(system)
+        spent: dict[str, float] = {}
+        for cell in run.__closure__:
+            if isinstance(cell.cell_contents, dict) and all(hasattr(m, "advance") for m in cell.cell_contents.values()):
+                for name, model in cell.cell_contents.items():
+                    for method in ("evaluate", "advance"):
+                        key = f"{name}.{method}"
+                        spent[key] = 0.0
+                        original = getattr(model, method)
+
+                        def timed(*args, original=original, key=key):
+                            started = time.process_time()
+                            original(*args)
+                            spent[key] += time.process_time() - started
+
+                        setattr(model, method, timed)
+        started = time.process_time()
+        run()
+        total = time.process_time() - started
+        print(f"{label}: {total / steps * 1e6:.1f} us/step in the bare loop")
+        for key, seconds in spent.items():
+            print(f"  {key:18s} {seconds / steps * 1e6:7.1f} us/step")
+
+
 def measure_simulations() -> dict[str, float]:
     from cosim.master import simulate
 
@@ -193,10 +223,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--reps", type=int, default=3, help="alternating before/after child runs")
     parser.add_argument("--before-rev", help="git revision of the 'before' tree (default: merge base with main)")
     parser.add_argument("--before", type=Path, help="an existing copy of the 'before' tree")
+    parser.add_argument("--breakdown", action="store_true",
+                        help="only: time per step of each model in the bare loop (this tree)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
         child()
+        return 0
+    if args.breakdown:
+        breakdown()
         return 0
     repo = Path(__file__).resolve().parent.parent
     with tempfile.TemporaryDirectory(prefix="robocosim_before_") as tmp:
