@@ -209,7 +209,7 @@ class RevoluteArm(Plant):
     # -- dynamics terms (also used by controllers holding a nominal copy) ---------------------
     #
     # D, C and G element by element; the matrix forms below and the scalar hot path
-    # (bias_force, joint_acceleration) are both built from these.
+    # (bias_force, inverse_dynamics, joint_acceleration) are both built from these.
 
     def inertia_terms(self, q: Sequence[float]) -> tuple[float, float, float, float]:
         """The non-zero elements ``(D11, D22, D23, D33)`` of D(q); ``D12 = D13 = 0``."""

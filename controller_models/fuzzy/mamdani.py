@@ -31,13 +31,13 @@ far outside the output universe), the output is the middle of the output univers
 Sparse inference: only the rules whose antecedents both have non-zero membership fire
 (:meth:`~controller_models.fuzzy.variables.LinguisticVariable.active_terms`; with
 overlapping triangular partitions at most 2 x 2 per input pair), and only those are
-aggregated; a rule that does not fire has activation 0 and clips its consequent to 0, so
-leaving it out of the max changes nothing. Finding the fired rules is done on Python
-floats per input pair; clipping, aggregating on the output grid and the two dot products
-are numpy, once for the whole batch (a fixed number of numpy calls whatever the batch size:
-their per-call cost, about a microsecond, is what a 13 x 13 table costs otherwise).
-With label consequents, the rules of one pair that share an output label are merged first
-(max of their activations), as the max-aggregation allows.
+clipped and aggregated: a rule that does not fire has activation 0 and clips its set to 0,
+so leaving it out of the max changes nothing, and the result is the dense engine's to
+round-off. The fired rules are found on Python floats, pair by pair; clipping, the max and
+the two sums of the centre of area are numpy calls on one ``(pairs, K, resolution)``
+array for the whole batch (``K`` the most rules fired by one pair). At this size a numpy
+call costs about a microsecond whatever it does, so the count of calls, not of rules, is
+what an inference costs.
 """
 from __future__ import annotations
 
@@ -105,7 +105,7 @@ class Mamdani:
     >>> from controller_models.fuzzy import LABELS_13, thirteen_levels
     >>> rows = [" ".join(LABELS_13[min(max(12 - i - j + 6, 0), 12)] for j in range(13)) for i in range(13)]
     >>> engine = Mamdani(thirteen_levels("e"), thirteen_levels("ec"), thirteen_levels("U"), rows)
-    >>> float(engine.infer(1.0, 2.0))
+    >>> round(float(engine.infer(1.0, 2.0)), 12)
     -3.0
     >>> engine.infer([0.5, -0.5, 0.0], [0.0, 0.0, 0.0]).shape
     (3,)
