@@ -539,7 +539,7 @@ class PlantSlave(ModelSlave, ModelExchange):
     def _model_changed(self) -> None:
         self._inputs_latched = False
 
-    def _derivatives(self) -> np.ndarray:
+    def _derivatives(self) -> "list[float] | np.ndarray":
         model = self._ensure_model()
         if self._latches_inputs and not self._inputs_latched:
             model.advance(self._time, 0.0)  # samples the held inputs; moves no state
@@ -567,7 +567,7 @@ class PlantSlave(ModelSlave, ModelExchange):
     def get_continuous_state_derivatives(self) -> list[float]:
         if self._failure is not None:
             return [math.nan] * self._n_states
-        return self._derivatives().tolist()
+        return list(self._derivatives())  # a list of floats (Plant.derivatives) or an array
 
 
 def _drop_duplicate_path(resources: str | None) -> None:

@@ -152,14 +152,14 @@ def test_editing_a_model_source_changes_the_digest_and_run_rebuilds(package_copy
     assert checkout.state() == (first_digest, "built")
 
     # the physics: the applied force counts twice
-    checkout.edit("plant_models/linear.py", "qdd = (self._force + self._dist",
-                  "qdd = (2.0 * self._force + self._dist")
+    checkout.edit("plant_models/linear.py", "qdd = [(f + d - c * v - k * position) / m",
+                  "qdd = [(2.0 * f + d - c * v - k * position) / m")
     edited_digest, listed = checkout.state()
     assert edited_digest != first_digest and listed == "stale"
     q = checkout.run("edited")["plant.q[1]"]
     new_guid, recorded, packaged = checkout.fmu("mass_spring_damper_1")
     assert new_guid != guid and recorded == edited_digest
-    assert b"qdd = (2.0 * self._force + self._dist" in packaged
+    assert b"qdd = [(2.0 * f + d - c * v - k * position) / m" in packaged
     np.testing.assert_allclose(q.to_numpy(), linear_step_response(t, 6.0), atol=1e-9)
 
     # a nested controller module and the FMU adapter are covered too
