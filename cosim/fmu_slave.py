@@ -1,8 +1,8 @@
 """The one FMI adapter: a pythonfmu slave that runs any declared robocosim model.
 
 This module is copied into every FMU (with ``plant_models`` and ``controller_models``);
-it must import nothing from ``cosim`` but itself, and nothing beyond pythonfmu and numpy.
-A generated FMU script only names the model class::
+it must import nothing from ``cosim`` but itself, and nothing beyond pythonfmu, numpy and
+the standard library. A generated FMU script only names the model class::
 
     from cosim.fmu_slave import ModelSlave
     from plant_models.scara import Scara
@@ -11,26 +11,48 @@ A generated FMU script only names the model class::
         model_class = Scara
 
 Variables are laid out by :func:`variable_layout`, which ``cosim.export`` also uses to
-write modelDescription.xml, so value references always agree. Real variables come first
-and their value reference is their index in one float buffer, so ``fmi2SetReal`` and
-``fmi2GetReal`` are single numpy gather/scatter operations rather than a Python call per
-variable (pythonfmu's default): that keeps the FMU path close to the native one.
+write modelDescription.xml, so value references always agree: Real variables come first
+and a Real's value reference is its index in the slave's buffer (inputs, then outputs,
+then parameters), which is also its ModelStructure index minus one
+(:func:`check_value_reference_layout`).
 
-Semantics (DESIGN.md, "Master semantics"): outputs are evaluated lazily at the current
-communication point -- after inputs were set or time advanced, the first ``fmi2GetReal``
-calls ``model.evaluate(t)`` -- and ``fmi2DoStep(t, h)`` calls ``model.advance(t, h)``.
-Parameters are ``fixed``: they are applied when initialisation mode is left.
+Semantics (DESIGN.md, "Master semantics"): :class:`LazyEvaluation` states once when a
+model's outputs are recomputed; the native backend (``cosim.components``) uses the same
+class, so both backends give identical numbers.
 
-No Python exception ever leaves this class for pythonfmu's C++ wrapper: pythonfmu 0.7
-releases its references to the slave twice after one (once when it handles the exception,
-again in ``fmi2FreeInstance``), which corrupts the host's memory. Every entry point is
-wrapped by :func:`_guarded`: the error is logged (FMI logger, status error) and the FMU
-fails cleanly -- ``fmi2DoStep`` returns ``fmi2Discard`` from then on, outputs read NaN.
+The boundary is thin. pythonfmu's C++ wrapper calls ``set_real``/``get_real``/``do_step``
+once per FMU per step with Python lists; the per-step shapes ("every input, in value
+reference order" and "every Real output, in order") are recognised with one list
+comparison and served straight from the model's own ``u``/``y`` arrays, without
+decorators, generators or numpy indexing. Anything else takes a general path.
+
+No exception ever leaves this class for pythonfmu's C++ wrapper. pythonfmu 0.7 releases
+its references to the slave, its class and its log queue once when it handles a Python
+exception and again in ``fmi2FreeInstance``, which frees live objects and corrupts the
+host's memory (docs/architecture.md, "Known pythonfmu 0.7 defects worked around"). So
+every entry point catches ``BaseException``:
+
+* an ``Exception`` (or ``SystemExit``, ...) is logged through the FMI logger, the FMU fails
+  cleanly -- ``fmi2DoStep`` returns ``fmi2Discard`` from then on, outputs read NaN;
+* a ``KeyboardInterrupt`` (Ctrl-C reaching Python code of the FMU under the default signal
+  handler) is not an FMU error: the FMU stops stepping, nothing is logged, and the signal is
+  raised again for the host as the very last thing the entry point does, so the host sees it
+  right after the FMI call returns (:data:`_SIGINT`).
+
+An asynchronous exception can still arrive before the first line of an entry point runs
+(CPython checks for pending signals on entering a function), where no ``try`` can catch
+it. For that case each instance holds one spare reference to the objects the wrapper
+over-releases (:meth:`ModelSlave._get_log_queue`), so the wrapper's extra release frees
+nothing; ``terminate`` returns the spare when no exception escaped.
 """
 from __future__ import annotations
 
+import _thread
+import ctypes
 import functools
 import math
+import signal
+import sys
 import traceback
 from dataclasses import dataclass
 from typing import Any, Callable, ClassVar
@@ -40,7 +62,8 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-__all__ = ["VariableSpec", "variable_layout", "ModelSlave"]
+__all__ = ["VariableSpec", "variable_layout", "check_value_reference_layout", "LazyEvaluation",
+           "ModelSlave"]
 
 FMI_TYPES = {float: "Real", int: "Integer", bool: "Boolean", str: "String"}
 
@@ -69,7 +92,7 @@ def variable_layout(model_class: type) -> list[VariableSpec]:
 
     Real inputs, Real outputs and Real parameters come first (value reference = index in
     the slave's float buffer), then Integer, Boolean and String parameters and String
-    (text) outputs.
+    (text) outputs. The layout is checked by :func:`check_value_reference_layout`.
     """
     specs: list[VariableSpec] = []
 
@@ -98,32 +121,137 @@ def variable_layout(model_class: type) -> list[VariableSpec]:
     for text in model_class.text_outputs:
         add(name=text.name, type="String", causality="output", variability="discrete", start=None,
             unit="", description=text.description, role="text", owner=text.name, index=0)
+    check_value_reference_layout(specs)
     return specs
 
 
-def _guarded(fallback: Callable[..., Any]) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """Run an FMI entry point; on an exception log it, mark the slave failed, return ``fallback(*args)``."""
+def check_value_reference_layout(specs: list[VariableSpec]) -> None:
+    """Raise ``ValueError`` unless ``specs`` has the layout the adapter's fast paths rely on.
+
+    The invariant: the value reference of the ``i``-th variable is ``i`` (so it is also the
+    variable's ModelStructure index minus one); Real variables form a prefix (so a Real's
+    value reference indexes one float buffer); within it the inputs come first, then the
+    outputs (so input ``vr`` is ``model.u[vr]`` and output ``vr`` is
+    ``model.y[vr - n_inputs]``).
+    """
+    order = {"input": 0, "output": 1, "parameter": 2}
+    previous = (-1, -1)
+    for position, spec in enumerate(specs):
+        if spec.value_reference != position:
+            raise ValueError(f"{spec.name}: value reference {spec.value_reference} at position {position}")
+        real = spec.type == "Real"
+        rank = (0 if real else 1, order.get(spec.role, 3) if real else 0)
+        if rank < previous:
+            raise ValueError(f"{spec.name}: a {spec.type} {spec.role} after the Real prefix or out of order")
+        previous = rank
+
+
+class LazyEvaluation:
+    """When a model's outputs are recomputed: the one statement of that rule.
+
+    DESIGN.md ("Master semantics"): outputs belong to the current communication point.
+    They are computed by ``model.evaluate(t)`` only when read while stale, and they become
+    stale when time advances (:meth:`step`) and, for a model with direct feedthrough, when
+    its inputs change (:meth:`inputs_changed`). Inputs of a model without feedthrough do
+    not make its outputs stale: they act during the next step only. :meth:`step` first
+    brings the outputs to ``t`` (the model protocol calls ``advance(t, h)`` after
+    ``evaluate(t)`` with the same inputs), then advances. A step that starts where the
+    previous one ended continues from the current outputs even when the master computes
+    its ``t`` differently (``t0 + k h`` against ``t_prev + h``: they differ by rounding).
+
+    Used by the FMU adapter (:class:`ModelSlave`) and by the native backend, so both
+    evaluate exactly as often and give identical numbers.
+
+    Parameters
+    ----------
+    model : plant_models.base.Model
+        A model that has been reset.
+    time : float
+        The model's current time.
+    """
+
+    __slots__ = ("model", "time", "stale", "feedthrough")
+
+    def __init__(self, model: Any, time: float) -> None:
+        self.model = model
+        self.time = time
+        self.stale = True
+        self.feedthrough = bool(model.feedthrough)
+
+    def inputs_changed(self) -> None:
+        """The model's inputs ``model.u`` were written."""
+        if self.feedthrough:
+            self.stale = True
+
+    def outputs(self) -> np.ndarray:
+        """``model.y`` at the current time, evaluated if stale (the array itself, not a copy)."""
+        if self.stale:
+            self.model.evaluate(self.time)
+            self.stale = False
+        return self.model.y
+
+    def step(self, t: float, h: float) -> None:
+        """Advance the model from ``t`` to ``t + h``."""
+        model = self.model
+        if self.stale or abs(t - self.time) > 1e-12 * (abs(t) + h):
+            self.time = t
+            model.evaluate(t)
+        model.advance(t, h)
+        self.time = t + h
+        self.stale = True
+
+
+class _Signal(int):
+    """A signal number whose attribute ``raise_again`` re-raises that signal for the host.
+
+    Reading the attribute calls ``_thread.interrupt_main(signum)`` directly from C (a
+    property whose getter is a builtin), so no Python bytecode runs between raising the
+    signal and the entry point's ``return``: CPython only looks at pending signals when
+    bytecode runs, so the host's signal handler (by default: ``KeyboardInterrupt``) runs in
+    the host's own code right after the FMI call returns, never inside this adapter.
+    """
+
+    __slots__ = ()
+    raise_again = property(_thread.interrupt_main)
+
+
+_SIGINT = _Signal(signal.SIGINT)
+
+_incref = ctypes.pythonapi.Py_IncRef
+_incref.argtypes = [ctypes.py_object]
+_incref.restype = None
+_decref = ctypes.pythonapi.Py_DecRef
+_decref.argtypes = [ctypes.py_object]
+_decref.restype = None
+
+
+def _contained(fallback: Callable[..., Any]) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Make a (rarely called) FMI entry point contain every exception (see the module docstring).
+
+    On an exception the slave records it (:meth:`ModelSlave._contain`) and the call returns
+    ``fallback(*args)``. The hot entry points (``set_real``, ``get_real``, ``do_step``)
+    spell the same pattern out inline, to save the extra call.
+    """
 
     def decorate(method: Callable[..., Any]) -> Callable[..., Any]:
         @functools.wraps(method)
-        def guarded(self: "ModelSlave", *args: Any) -> Any:
+        def entry(self: "ModelSlave", *args: Any) -> Any:
             try:
                 return method(self, *args)
-            except Exception as error:  # noqa: BLE001 -- see the module docstring
-                self._fail(error)
-                return fallback(*args)
+            except BaseException as error:  # noqa: BLE001 -- see the module docstring
+                result = self._contain(error, fallback(*args))
+            if self._interrupted_now:
+                self._interrupted_now = False
+                _SIGINT.raise_again  # noqa: B018 -- the attribute read raises the signal
+            return result
 
-        return guarded
+        return entry
 
     return decorate
 
 
 def _nothing(*args: Any) -> None:
     return None
-
-
-def _refused(*args: Any) -> bool:
-    return False
 
 
 def _nan_values(vrs: list[int]) -> list[float]:
@@ -142,6 +270,10 @@ def _empty_strings(vrs: list[int]) -> list[str]:
     return [""] * len(vrs)
 
 
+def _empty_state(*args: Any) -> dict[str, Any]:
+    return {}
+
+
 class ModelSlave(Fmi2Slave):
     """pythonfmu co-simulation slave around one robocosim model class."""
 
@@ -155,27 +287,92 @@ class ModelSlave(Fmi2Slave):
         reals = [s for s in self._specs if s.type == "Real"]
         self._n_inputs = sum(1 for s in reals if s.role == "input")
         self._n_outputs = sum(1 for s in reals if s.role == "output")
+        # start values, parameters, and the inputs until the model exists (then: model.u)
         self._real = np.array([0.0 if s.start is None else s.start for s in reals], dtype=float)
         self._others: dict[int, Any] = {s.value_reference: s.start for s in self._specs if s.type != "Real"}
         self._params = [s for s in self._specs if s.role == "parameter"]
-        self._model: Any = None
-        self._initialized = False
-        self._dirty = True
         self._time = 0.0
+        self._initialized = False
         self._failure: str | None = None
-        self._feedthrough = bool(cls.feedthrough)  # only then do inputs change the outputs
-        for spec in self._specs:
-            self.register_variable(self._pythonfmu_variable(spec))
+        self._interrupted_now = False
+        self._lazy: LazyEvaluation | None = None
+        # the per-step call shapes, recognised once the model exists (see _bind)
+        self._all_inputs: list[int] | None = None
+        self._all_outputs: list[int] | None = None
+        self._inputs_view: Any = None
+        self._spare_taken = False
+        self._queue_refs_healthy = 0
+
+    def to_xml(self, model_options: dict[str, str] = dict()) -> Any:  # noqa: B006 -- pythonfmu's signature
+        """pythonfmu's modelDescription (only used while building; ``cosim.export`` writes the real one)."""
+        if not self.vars:
+            for spec in self._specs:
+                self.register_variable(self._pythonfmu_variable(spec))
+        return super().to_xml(model_options)
 
     def _pythonfmu_variable(self, spec: VariableSpec) -> Any:
-        """A pythonfmu variable for modelDescription generation; access goes via get_/set_*."""
         kind = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}[spec.type]
-        causality = getattr(Fmi2Causality, spec.causality)
-        variability = getattr(Fmi2Variability, spec.variability)
-        vr = spec.value_reference
-        return kind(spec.name, causality=causality, variability=variability, start=spec.start,
-                    description=spec.description, getter=lambda: self._read(vr),
-                    setter=lambda value: self._write([vr], [value]))
+        return kind(spec.name, causality=getattr(Fmi2Causality, spec.causality),
+                    variability=getattr(Fmi2Variability, spec.variability), start=spec.start,
+                    description=spec.description, getter=lambda: None, setter=lambda value: None)
+
+    # -- containing exceptions (module docstring) -------------------------------------------
+
+    def _contain(self, error: BaseException, result: Any) -> Any:
+        """Record ``error`` so that it goes no further; return ``result``.
+
+        A ``KeyboardInterrupt`` stops the FMU and asks the entry point to raise SIGINT again
+        for the host; it is not logged (the host's logger callback would run Python code and
+        see the interrupt inside the FMI call). Anything else is logged as an FMU error
+        (first line: the message; then the traceback) and fails the FMU from now on.
+        """
+        if isinstance(error, KeyboardInterrupt):
+            if self._failure is None:
+                self._failure = "interrupted"
+            self._interrupted_now = True
+            return result
+        message = str(error) or type(error).__name__
+        if self._failure is None:
+            self._failure = message
+        self.log(f"{message}\n{''.join(traceback.format_exception(error))}", Fmi2Status.error)
+        return result
+
+    def _get_log_queue(self) -> list[Any]:
+        """The log queue, for pythonfmu's wrapper, which calls this once after construction.
+
+        Also takes the spare references of the module docstring: one on this instance, its
+        class and the queue, which are what the wrapper releases twice when an exception
+        reaches it. The queue's reference count then tells :meth:`terminate` whether that
+        happened.
+        """
+        if not self._spare_taken:
+            _incref(self)
+            _incref(type(self))
+            _incref(self.log_queue)
+            self._spare_taken = True
+            # what sys.getrefcount reports in terminate() when nothing escaped: the same
+            # expression then also counts the wrapper's reference, taken when this returns
+            self._queue_refs_healthy = sys.getrefcount(self.log_queue) + 1
+        return self.log_queue
+
+    def _settle_spare_references(self) -> None:
+        """Give the spare references back unless the wrapper over-released the objects.
+
+        After ``n`` escaped exceptions the wrapper will have released each object ``n``
+        times too often by the time it frees the instance; keep enough spares to cover that.
+        """
+        if not self._spare_taken:
+            return
+        escaped = self._queue_refs_healthy - sys.getrefcount(self.log_queue)
+        objects = (self, type(self), self.log_queue)
+        self._spare_taken = False  # settled, whatever happens next
+        if escaped <= 0:
+            for obj in objects:
+                _decref(obj)
+        else:
+            for _ in range(escaped - 1):
+                for obj in objects:
+                    _incref(obj)
 
     # -- model life cycle -----------------------------------------------------------------
 
@@ -186,142 +383,171 @@ class ModelSlave(Fmi2Slave):
             values[spec.name] = self._real[vr] if spec.type == "Real" else self._others[vr]
         return values
 
-    def _fail(self, error: Exception) -> None:
-        """Log ``error`` (first line: the message; then the traceback) and fail from now on."""
-        message = str(error) or type(error).__name__
-        if self._failure is None:
-            self._failure = message
-        self.log(f"{message}\n{traceback.format_exc()}", Fmi2Status.error)
+    def _ensure_model(self) -> LazyEvaluation:
+        if self._lazy is None:
+            model = self.model_class.from_scalars(self._parameter_values())
+            model.reset(self._time)
+            model.u[:] = self._real[: self._n_inputs]
+            self._bind(LazyEvaluation(model, self._time))
+        return self._lazy
 
-    def _ensure_model(self) -> Any:
-        if self._model is None:
-            self._model = self.model_class.from_scalars(self._parameter_values())
-            self._model.reset(self._time)
-            self._model.u[:] = self._real[: self._n_inputs]
-            self._dirty = True
-        return self._model
+    def _bind(self, lazy: LazyEvaluation | None) -> None:
+        """Use ``lazy`` (or no model); set up the per-step fast paths on its arrays."""
+        if self._lazy is not None:  # keep what the model held: its inputs and its time
+            self._real[: self._n_inputs] = self._lazy.model.u
+            self._time = self._lazy.time
+        self._lazy = lazy
+        if lazy is None:
+            self._all_inputs = self._all_outputs = self._inputs_view = None
+            return
+        u = lazy.model.u
+        if u.dtype != np.float64 or not u.flags.c_contiguous or len(u) != self._n_inputs:
+            raise TypeError(f"{self.model_class.__name__}.u must be a contiguous float64 vector "
+                            f"of {self._n_inputs} inputs")
+        self._inputs_view = (ctypes.c_double * len(u)).from_buffer(u) if len(u) else None
+        self._all_inputs = list(range(self._n_inputs)) if self._n_inputs else None
+        self._all_outputs = list(range(self._n_inputs, self._n_inputs + self._n_outputs)) or None
 
-    @_guarded(_nothing)
+    @_contained(_nothing)
     def setup_experiment(self, start_time: float, stop_time: float | None = None,
                          tolerance: float | None = None) -> None:
         self._time = float(start_time)
 
-    @_guarded(_nothing)
+    @_contained(_nothing)
+    def enter_initialization_mode(self) -> None:
+        pass
+
+    @_contained(_nothing)
     def exit_initialization_mode(self) -> None:
         self._ensure_model()
         self._initialized = True
 
-    @_guarded(_refused)
+    @_contained(_nothing)
+    def terminate(self) -> None:
+        self._settle_spare_references()
+
+    # -- the per-step calls (inline containment: see _contained) ---------------------------
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        try:
+            if vrs == self._all_inputs:
+                self._inputs_view[:] = values
+                self._lazy.inputs_changed()
+            else:
+                self._write(vrs, values)
+            return None
+        except BaseException as error:  # noqa: BLE001 -- see the module docstring
+            self._contain(error, None)
+        if self._interrupted_now:
+            self._interrupted_now = False
+            _SIGINT.raise_again  # noqa: B018 -- the attribute read raises the signal
+        return None
+
+    def get_real(self, vrs: list[int]) -> list[float]:
+        try:
+            if vrs == self._all_outputs and self._failure is None:
+                return self._lazy.outputs().tolist()
+            return [float(self._read(vr)) for vr in vrs]
+        except BaseException as error:  # noqa: BLE001 -- see the module docstring
+            result = self._contain(error, _nan_values(vrs))
+        if self._interrupted_now:
+            self._interrupted_now = False
+            _SIGINT.raise_again  # noqa: B018 -- the attribute read raises the signal
+        return result
+
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if self._failure is not None:
-            self.log(f"cannot step: {self._failure}", Fmi2Status.error)
+        try:
+            if self._failure is None:
+                (self._lazy or self._ensure_model()).step(current_time, step_size)
+                return True
+            if self._failure != "interrupted":
+                self.log(f"cannot step: {self._failure}", Fmi2Status.error)
             return False
-        model = self._ensure_model()
-        if self._dirty or current_time != self._time:
-            self._time = current_time
-            model.evaluate(current_time)
-        model.advance(current_time, step_size)
-        self._time = current_time + step_size
-        self._dirty = True
-        return True
+        except BaseException as error:  # noqa: BLE001 -- see the module docstring
+            result = self._contain(error, False)
+        if self._interrupted_now:
+            self._interrupted_now = False
+            _SIGINT.raise_again  # noqa: B018 -- the attribute read raises the signal
+        return result
 
-    # -- variable access (called by pythonfmu's C++ wrapper) -----------------------------------
-
-    def _refresh_outputs(self) -> None:
-        model = self._ensure_model()
-        model.evaluate(self._time)
-        n_in = self._n_inputs
-        self._real[n_in : n_in + self._n_outputs] = model.y
-        self._dirty = False
+    # -- variable access: the general path -------------------------------------------------------
 
     def _write(self, vrs: list[int], values: list[Any]) -> None:
-        n_in = self._n_inputs
+        inputs_changed = False
         for vr, value in zip(vrs, values):
             spec = self._specs[vr]
             if spec.role == "parameter":
                 if self._initialized:
                     raise RuntimeError(f"parameter {spec.name} is fixed after initialisation")
-                self._model = None  # rebuilt with the new value when next needed
+                self._bind(None)  # the model is rebuilt with the new value when next needed
             elif spec.role != "input":
                 raise RuntimeError(f"{spec.name} is an output and cannot be set")
             if spec.type == "Real":
                 self._real[vr] = value
+                if spec.role == "input" and self._lazy is not None:
+                    self._lazy.model.u[vr] = value
+                    inputs_changed = True
             else:
                 self._others[vr] = value
-        if self._model is not None and vrs and min(vrs) < n_in:
-            self._model.u[:] = self._real[:n_in]
-        self._dirty = self._dirty or self._feedthrough or any(
-            self._specs[vr].role == "parameter" for vr in vrs)
+        if inputs_changed:
+            self._lazy.inputs_changed()
 
     def _read(self, vr: int) -> Any:
+        if self._failure is not None and self._specs[vr].role in ("output", "text"):
+            return math.nan if self._specs[vr].type == "Real" else ""
         spec = self._specs[vr]
-        if spec.role == "output" and self._dirty:
-            self._refresh_outputs()
+        if spec.role == "output":
+            return self._ensure_model().outputs()[vr - self._n_inputs]
         if spec.role == "text":
-            return self._ensure_model().text(spec.name)
+            return self._ensure_model().model.text(spec.name)
+        if spec.role == "input" and self._lazy is not None:
+            return self._lazy.model.u[vr]
         return self._real[vr] if spec.type == "Real" else self._others[vr]
 
-    @_guarded(_nothing)
-    def set_real(self, vrs: list[int], values: list[float]) -> None:
-        n_in = self._n_inputs
-        if vrs and max(vrs) < n_in:  # the per-step case: inputs only
-            self._real[vrs] = values
-            if self._model is not None:
-                self._model.u[:] = self._real[:n_in]
-            self._dirty = self._dirty or self._feedthrough
-        else:
-            self._write(vrs, values)
-
-    @_guarded(_nan_values)
-    def get_real(self, vrs: list[int]) -> list[float]:
-        if self._dirty and any(self._specs[vr].role == "output" for vr in vrs):
-            self._refresh_outputs()
-        return self._real[vrs].tolist()
-
-    @_guarded(_nothing)
+    @_contained(_nothing)
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
         self._write(vrs, values)
 
-    @_guarded(_nothing)
+    @_contained(_nothing)
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
         self._write(vrs, values)
 
-    @_guarded(_nothing)
+    @_contained(_nothing)
     def set_string(self, vrs: list[int], values: list[str]) -> None:
         self._write(vrs, values)
 
-    @_guarded(_zeros)
+    @_contained(_zeros)
     def get_integer(self, vrs: list[int]) -> list[int]:
         return [int(self._read(vr)) for vr in vrs]
 
-    @_guarded(_falses)
+    @_contained(_falses)
     def get_boolean(self, vrs: list[int]) -> list[bool]:
         return [bool(self._read(vr)) for vr in vrs]
 
-    @_guarded(_empty_strings)
+    @_contained(_empty_strings)
     def get_string(self, vrs: list[int]) -> list[str]:
         return [str(self._read(vr)) for vr in vrs]
 
     # -- FMU state: the buffers plus the model's own state ---------------------------------------
 
-    @_guarded(lambda: {})
+    @_contained(_empty_state)
     def _get_fmu_state(self) -> dict[str, Any]:
-        model = self._ensure_model()
+        lazy = self._ensure_model()
+        real = self._real.copy()
+        real[: self._n_inputs] = lazy.model.u
         return {
-            "time": self._time,
-            "real": self._real.tolist(),
+            "time": lazy.time,
+            "real": real.tolist(),
             "others": {str(vr): value for vr, value in self._others.items()},
             "initialized": self._initialized,
-            "model": model.get_state(),
+            "model": lazy.model.get_state(),
         }
 
-    @_guarded(_nothing)
+    @_contained(_nothing)
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        self._bind(None)
         self._time = float(state["time"])
         self._real[:] = state["real"]
         self._others = {int(vr): value for vr, value in state["others"].items()}
         self._initialized = bool(state["initialized"])
-        self._model = None
-        model = self._ensure_model()
-        model.set_state(state["model"])
-        self._dirty = True
+        self._ensure_model().model.set_state(state["model"])
