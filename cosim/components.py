@@ -5,13 +5,18 @@ behind it too):
 
 :class:`FmuComponent`
     An FMI 2.0 co-simulation FMU loaded with fmpy. The per-step calls go straight to the
-    FMU's ``fmi2SetReal``/``fmi2GetReal``/``fmi2DoStep`` through ctypes with preallocated
-    value-reference and value arrays; fmpy's convenience wrappers build those arrays on
-    every call, which costs more than the model itself for small models.
+    FMU's ``fmi2SetReal``/``fmi2GetReal``/``fmi2DoStep`` through ctypes function pointers
+    without argument types, called with prebuilt ctypes arguments (value-reference and
+    value arrays, the instance pointer, the counts), so ctypes converts nothing per call;
+    fmpy's convenience wrappers build those arrays on every call, which costs more than
+    the model itself for small models. A Python (pythonfmu) FMU is called with the GIL
+    held: it takes the GIL for its Python code anyway, and releasing it only to have the
+    FMU take it back costs two GIL hand-overs per call.
 :class:`NativeComponent`
     The same catalogue model class run directly in Python: the reference that the FMU
-    path must reproduce, and the floor in benchmarks. It follows the FMU adapter's rules
-    (lazy evaluation, when inputs make outputs stale) so both give identical numbers.
+    path must reproduce, and the floor in benchmarks. It evaluates by the FMU adapter's
+    rule (:class:`cosim.fmu_slave.LazyEvaluation`, the same class) so both give identical
+    numbers.
 
 Call order (documented for both): ``start(t0)`` -> repeatedly ``set_inputs`` /
 ``get_outputs`` / ``do_step`` -> ``text_outputs()`` -> ``close()`` (always, also after an
@@ -33,7 +38,7 @@ import numpy as np
 from plant_models.base import Model
 
 from cosim.errors import SimulationError
-from cosim.fmu_slave import VariableSpec
+from cosim.fmu_slave import LazyEvaluation, VariableSpec
 
 __all__ = ["Component", "NativeComponent", "FmuComponent", "FmuCache"]
 
@@ -91,7 +96,7 @@ class Component(ABC):
 
 
 class NativeComponent(Component):
-    """A catalogue model run in-process, with the FMU adapter's evaluation rules."""
+    """A catalogue model run in-process, evaluated by the FMU adapter's rule."""
 
     def __init__(self, name: str, variables: dict[str, VariableSpec], model_class: type[Model],
                  parameters: dict[str, Any]) -> None:
@@ -100,38 +105,30 @@ class NativeComponent(Component):
         self.parameters = parameters
         self.feedthrough = bool(model_class.feedthrough)
         self.model: Model | None = None
+        self._lazy: LazyEvaluation | None = None
 
     def start(self, start_time: float, stop_time: float) -> None:
         self.model = self.model_class.from_scalars(self.parameters)
         self.model.reset(start_time)
-        self._time = start_time
-        self._dirty = True
+        self._lazy = LazyEvaluation(self.model, start_time)
         self._input_index = np.array([self.variables[n].value_reference for n in self.input_names], dtype=int)
 
     def set_inputs(self, values: np.ndarray) -> None:
         self.model.u[self._input_index] = values
-        if self.feedthrough:
-            self._dirty = True
+        self._lazy.inputs_changed()
 
     def get_outputs(self) -> np.ndarray:
-        if self._dirty:
-            self.model.evaluate(self._time)
-            self._dirty = False
-        return self.model.y
+        return self._lazy.outputs()
 
     def do_step(self, t: float, h: float) -> None:
-        if self._dirty or t != self._time:
-            self._time = t
-            self.model.evaluate(t)
-        self.model.advance(t, h)
-        self._time = t + h
-        self._dirty = True
+        self._lazy.step(t, h)
 
     def text_outputs(self) -> dict[str, str]:
         return {name: self.model.text(name) for name in self.text_output_names} if self.model else {}
 
     def close(self) -> None:
         self.model = None
+        self._lazy = None
 
 
 class FmuCache:
@@ -198,6 +195,11 @@ def _log_router() -> _LogRouter:
     return _LogRouter()
 
 
+def _is_python_fmu(description: Any) -> bool:
+    """Whether an FMU runs on pythonfmu's C++ wrapper (ours, or anyone's built with pythonfmu)."""
+    return "pythonfmu" in (description.generationTool or "").lower()
+
+
 class FmuComponent(Component):
     """An FMI 2.0 co-simulation FMU driven through fmpy (ctypes)."""
 
@@ -228,22 +230,45 @@ class FmuComponent(Component):
         for level in ("[error]", "[fatal]"):
             for message in reversed(self.messages):
                 if message.startswith(level):
-                    first = message[len(level):].strip().split("\n", 1)[0]
-                    return first or message
+                    lines = message[len(level):].strip().split("\n")
+                    if lines[0].startswith("Fatal py exception encountered") and len(lines) > 1:
+                        return f"{lines[0]}: {lines[1]}"  # pythonfmu's own report: what, then the exception
+                    return lines[0] or message
         return ""
 
-    def _guard(self, call: str, function: Any, *args: Any, **kwargs: Any) -> Any:
+    def _raise_if_interrupted(self) -> None:
+        """Raise ``KeyboardInterrupt`` if the FMU's last fatal error is one.
+
+        A Ctrl-C that reaches pythonfmu's wrapper as a Python exception (our adapter
+        contains every exception raised inside its code, but cannot catch one raised on
+        entry to it: ``cosim.fmu_slave``) is logged by the wrapper as a fatal FMU error;
+        it is an interrupt, and is reported as one. pythonfmu writes the exception's repr
+        (``KeyboardInterrupt()`` when Python code raised it) or, for one raised without a
+        value -- which only C code does, and during an FMU call that is the interpreter's
+        default SIGINT handler -- "unknown error".
+        """
+        for message in reversed(self.messages):
+            if message.startswith("[fatal]"):
+                lines = message.split("\n")
+                if "Fatal py exception encountered" in lines[0] and len(lines) > 1 and (
+                        lines[1].startswith("KeyboardInterrupt") or lines[1] == "unknown error"):
+                    raise KeyboardInterrupt
+                return
+
+    def _call_or_raise(self, call: str, function: Any, *args: Any, **kwargs: Any) -> Any:
         """Call an fmpy wrapper; an FMI error becomes a SimulationError with the FMU's message."""
         from fmpy.fmi1 import FMICallException
 
         try:
             return function(*args, **kwargs)
         except FMICallException as error:
+            self._raise_if_interrupted()
             detail = self.last_error()
             raise SimulationError(f"{self.name}: {call} failed" + (f": {detail}" if detail else f" ({error})")) from None
 
     def _check(self, status: int, call: str, t: float | None = None) -> None:
         if status > 1:  # worse than fmi2Warning
+            self._raise_if_interrupted()
             label = _LABELS[status] if 0 <= status < len(_LABELS) else str(status)
             when = f" at t = {t:g} s" if t is not None else ""
             detail = self.last_error()
@@ -253,39 +278,55 @@ class FmuComponent(Component):
     # -- life cycle --------------------------------------------------------------------------
 
     def start(self, start_time: float, stop_time: float) -> None:
-        from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
+        from fmpy.fmi2 import FMU2Slave
 
         unzipped, description = self.cache.get(self.path)
         self._fmu = FMU2Slave(guid=description.guid, unzipDirectory=unzipped,
                               modelIdentifier=description.coSimulation.modelIdentifier,
                               instanceName=self.name)
+        python_fmu = _is_python_fmu(description)
         try:
             router = _log_router()
             router.messages[self.name] = []
             self._fmu.instantiate(callbacks=router.callbacks, loggingOn=True)
         except Exception as error:
+            self._raise_if_interrupted()
             raise SimulationError(f"{self.name}: cannot instantiate {self.path.name}: {error}"
                                   + (f": {self.last_error()}" if self.last_error() else "")) from None
+        finally:
+            if python_fmu:
+                _release_pythonfmu_state(self._fmu.dll)
         self._instantiated = True
         fmu = self._fmu
-        self._guard("fmi2SetupExperiment", fmu.setupExperiment, startTime=start_time, stopTime=stop_time)
+        self._call_or_raise("fmi2SetupExperiment", fmu.setupExperiment, startTime=start_time, stopTime=stop_time)
         self._apply_parameters()
-        self._guard("fmi2EnterInitializationMode", fmu.enterInitializationMode)
-        self._guard("fmi2ExitInitializationMode", fmu.exitInitializationMode)
+        self._call_or_raise("fmi2EnterInitializationMode", fmu.enterInitializationMode)
+        self._call_or_raise("fmi2ExitInitializationMode", fmu.exitInitializationMode)
         self._initialized = True
-        c = fmu.component
+        self._prepare_calls(python_fmu)
 
-        dll = fmu.dll
-        self._set_real, self._get_real, self._do_step = dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
+    def _prepare_calls(self, python_fmu: bool) -> None:
+        """Prebuild the per-step calls: raw function pointers and their ctypes arguments."""
+        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
+        prototype = (ctypes.PYFUNCTYPE if python_fmu else ctypes.CFUNCTYPE)(ctypes.c_int)
+
+        def raw(name: str) -> Any:
+            return prototype(ctypes.cast(getattr(self._fmu.dll, name), ctypes.c_void_p).value)
+
+        self._set_real, self._get_real, self._do_step = raw("fmi2SetReal"), raw("fmi2GetReal"), raw("fmi2DoStep")
         n_in, n_out = len(self.input_names), len(self.output_names)
+        self._instance = ctypes.c_void_p(self._fmu.component)
         self._in_vr = (fmi2ValueReference * n_in)(*[self.variables[n].value_reference for n in self.input_names])
         self._out_vr = (fmi2ValueReference * n_out)(*[self.variables[n].value_reference for n in self.output_names])
         self._in_buf = (fmi2Real * n_in)()
         self._out_buf = (fmi2Real * n_out)()
+        self._in_count, self._out_count = ctypes.c_size_t(n_in), ctypes.c_size_t(n_out)
         self._in_view = np.ctypeslib.as_array(self._in_buf) if n_in else np.zeros(0)
         self._out_view = np.ctypeslib.as_array(self._out_buf) if n_out else np.zeros(0)
         self._n_in, self._n_out = n_in, n_out
-        self._component = c
+        self._step_start, self._step_size = ctypes.c_double(), ctypes.c_double()  # ctypes passes no floats
+        self._no_rollback = ctypes.c_int(1)  # fmi2True: noSetFMUStatePriorToCurrentPoint
 
     def _apply_parameters(self) -> None:
         by_type: dict[str, tuple[list[int], list[Any]]] = {}
@@ -305,24 +346,28 @@ class FmuComponent(Component):
                 values = [bool(v) for v in values]
             else:
                 values = [str(v) for v in values]
-            self._guard(f"setting {kind} parameters", setters[kind], refs, values)
+            self._call_or_raise(f"setting {kind} parameters", setters[kind], refs, values)
+
+    # -- the per-step calls --------------------------------------------------------------------
 
     def set_inputs(self, values: np.ndarray) -> None:
         if self._n_in:
             self._in_view[:] = values
-            status = self._set_real(self._component, self._in_vr, self._n_in, self._in_buf)
+            status = self._set_real(self._instance, self._in_vr, self._in_count, self._in_buf)
             if status > 1:
                 self._check(status, "fmi2SetReal")
 
     def get_outputs(self) -> np.ndarray:
         if self._n_out:
-            status = self._get_real(self._component, self._out_vr, self._n_out, self._out_buf)
+            status = self._get_real(self._instance, self._out_vr, self._out_count, self._out_buf)
             if status > 1:
                 self._check(status, "fmi2GetReal")
         return self._out_view
 
     def do_step(self, t: float, h: float) -> None:
-        status = self._do_step(self._component, t, h, 1)
+        self._step_start.value = t
+        self._step_size.value = h
+        status = self._do_step(self._instance, self._step_start, self._step_size, self._no_rollback)
         if status > 1:
             self._check(status, "fmi2DoStep", t)
 
@@ -345,7 +390,9 @@ class FmuComponent(Component):
         self._fmu.freeFMUstate(state)
 
     def close(self) -> None:
+        """Terminate, free the instance, unload the library; the per-step calls are then gone."""
         fmu, self._fmu = self._fmu, None
+        self._set_real = self._get_real = self._do_step = None
         if fmu is None:
             return
         try:
@@ -355,4 +402,31 @@ class FmuComponent(Component):
             pass
         finally:
             if self._instantiated:
-                fmu.freeInstance()
+                fmu.freeInstance()  # fmi2FreeInstance, then dlclose
+
+
+def _release_pythonfmu_state(dll: Any) -> None:
+    """Destroy the helper object that pythonfmu 0.7 keeps per loaded library, now.
+
+    pythonfmu 0.7's library keeps a global ``std::shared_ptr<PyState>`` (a thread that
+    would initialise and finalise Python for a non-Python host; in a Python process it does
+    nothing and has finished by the time ``fmi2Instantiate`` returns; instances do not hold
+    it). Two destructors release that pointer when the library goes away: its C++ static
+    destructor and an ``__attribute__((destructor))`` calling ``finalizePythonInterpreter``.
+    On ``dlclose`` they run in a harmless order, but the first pythonfmu library loaded in a
+    process cannot be unloaded (glibc pins it for its ``STB_GNU_UNIQUE`` symbols), so its
+    destructors run at process exit, where glibc runs the static destructor first: it frees
+    the object and leaves the pointer set, and ``finalizePythonInterpreter`` then
+    decrements a reference count inside freed heap memory -- which aborts the process, now
+    and then, with glibc's "corrupted double-linked list" after all results are saved.
+    Calling the exported ``finalizePythonInterpreter`` ourselves, right after each
+    instantiation, empties the pointer, so that both destructors find nothing to release
+    (docs/architecture.md, "Known pythonfmu 0.7 defects worked around").
+    """
+    try:
+        finalize = dll.finalizePythonInterpreter
+    except AttributeError:  # not pythonfmu 0.7's wrapper
+        return
+    finalize.argtypes = []
+    finalize.restype = None
+    finalize()
