@@ -1,0 +1,116 @@
+"""Soak the CLI: many short ``robocosim run``s of four kinds, counting exit codes and crashes.
+
+Rerun with::
+
+    python benchmarks/soak_cli.py --runs 300                  # this checkout
+    python benchmarks/soak_cli.py --runs 300 --before main    # main's code, unpacked with git archive
+    python benchmarks/soak_cli.py --runs 40 --kinds interrupt --scenario seed004_scara
+
+Kinds, taken in turn: ``plain`` (scara_pid_step), ``plot`` (the same with ``--plot``),
+``fail`` (a gain that makes the loop diverge: the run stops, exit 1) and ``interrupt``
+(SIGINT after a random time, by default 0.8-3.5 s, as Ctrl-C would; how an interrupted run ends is the
+master's business, so for those only crashes are told apart from other exits). A crash
+is an exit by a signal or with 134 (abort: glibc's heap checks) or 139 (SIGSEGV); its
+stderr tail is printed. Every run gets its own empty directory; the FMUs are built once,
+before the runs, into a directory of their own.
+
+This is a soak, not a benchmark: it counts, it does not time. One run takes 3-5 s.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import random
+import signal
+import subprocess
+import sys
+import tarfile
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+KINDS = ("plain", "plot", "fail", "interrupt")
+CRASH_CODES = {134, 139}
+
+
+def _unpack(rev: str, target: Path) -> Path:
+    target.mkdir(parents=True, exist_ok=True)
+    archive = target / "code.tar"
+    with archive.open("wb") as out:
+        subprocess.run(["git", "-C", str(ROOT), "archive", rev], stdout=out, check=True)
+    with tarfile.open(archive) as tar:
+        tar.extractall(target / "code", filter="data")
+    return target / "code"
+
+
+def _command(kind: str, scenario: str, out: Path) -> list[str]:
+    cli = [sys.executable, "-c", "import sys; from cosim.cli import main; sys.exit(main())"]
+    args = ["run", scenario, "--out", str(out)]
+    if kind == "plot":
+        args.append("--plot")
+    if kind == "fail":
+        args += ["--set", "ctl.Kp=1e9"]
+    return cli + args
+
+
+def is_crash(code: int) -> bool:
+    """An exit by a signal (negative: the process did not exit itself) or an abort/segfault."""
+    return code < 0 or code in CRASH_CODES
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--runs", type=int, default=40)
+    parser.add_argument("--kinds", default=",".join(KINDS), help=f"comma-separated subset of {', '.join(KINDS)}")
+    parser.add_argument("--scenario", default="scara_pid_step")
+    parser.add_argument("--before", help="soak this git revision's code instead of the working tree")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--interrupt-after", default="0.8,3.5", help="range of the SIGINT delay (s)")
+    args = parser.parse_args(argv)
+    kinds = [k for k in args.kinds.split(",") if k]
+    unknown = set(kinds) - set(KINDS)
+    if unknown:
+        parser.error(f"unknown kinds: {', '.join(sorted(unknown))}")
+    rng = random.Random(args.seed)
+    earliest, latest = (float(x) for x in args.interrupt_after.split(","))
+
+    with tempfile.TemporaryDirectory(prefix="soak_cli_") as tmp:
+        tmp_path = Path(tmp)
+        code = _unpack(args.before, tmp_path / "before") if args.before else ROOT
+        env = dict(os.environ, PYTHONPATH=str(code), ROBOCOSIM_FMU_DIR=str(tmp_path / "fmus"))
+        subprocess.run(_command("plain", args.scenario, tmp_path / "warm-up"), env=env, check=False,
+                       capture_output=True)  # builds the FMUs once
+        counts: dict[str, collections.Counter] = {k: collections.Counter() for k in kinds}
+        crashes = 0
+        for i in range(args.runs):
+            kind = kinds[i % len(kinds)]
+            work = tmp_path / f"run{i}"
+            work.mkdir()
+            process = subprocess.Popen(_command(kind, args.scenario, work / "r"), env=env, cwd=work,
+                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            if kind == "interrupt":
+                try:
+                    process.wait(timeout=rng.uniform(earliest, latest))
+                except subprocess.TimeoutExpired:
+                    process.send_signal(signal.SIGINT)
+            _, stderr = process.communicate()
+            code = process.returncode
+            counts[kind][code] += 1
+            if is_crash(code):
+                crashes += 1
+                print(f"run {i} ({kind}): CRASH, exit {code}\n    " + "\n    ".join(stderr.strip().splitlines()[-4:]))
+            print(f"{code} ", end="", flush=True)
+        print()
+    label = args.before or "this checkout"
+    print(f"{args.runs} runs of {args.scenario} ({label}); exit code: count")
+    for kind, counter in counts.items():
+        crashed = sum(n for c, n in counter.items() if is_crash(c))
+        print(f"  {kind:<10} " + ", ".join(f"{c}: {n}" for c, n in sorted(counter.items()))
+              + f"   -> {crashed} crash(es)")
+    print(f"crashes: {crashes} of {args.runs}")
+    return 1 if crashes else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
