@@ -32,7 +32,7 @@ def _build(args: argparse.Namespace) -> int:
     for name in names:
         get_model(name)  # unknown model: one line, before building anything
     check_fmu_dir(directory)
-    paths = build_fmus(names, directory, force=True, progress=not args.quiet)
+    paths = build_fmus(names, directory, force=True, progress=not args.quiet, fmi_version=args.fmi)
     problems = 0
     for path in paths:
         issues = validate_fmu(str(path))
@@ -45,7 +45,7 @@ def _build(args: argparse.Namespace) -> int:
 
 def _list(args: argparse.Namespace) -> int:
     from cosim.catalog import models
-    from cosim.export import default_fmu_dir, fmu_is_current, fmu_path
+    from cosim.export import default_fmu_dir, fmu_path, fmu_state
     from cosim.scenario import load_scenario, scenario_names
 
     show_all = not (args.scenarios or args.models)
@@ -63,9 +63,8 @@ def _list(args: argparse.Namespace) -> int:
         width = max(map(len, catalogue), default=0)
         print(f"models (FMU robocosim_<name>.fmu in {directory}; robocosim info NAME for its variables):")
         for name, cls in catalogue.items():
-            path = fmu_path(name, directory)
-            state = "built" if fmu_is_current(path) else ("stale" if path.exists() else "-")
-            print(f"  {name:<{width}}  {cls.kind:<11} {state:<5}  {cls.description}")
+            state = fmu_state(fmu_path(name, directory)).replace("missing", "-")
+            print(f"  {name:<{width}}  {cls.kind:<11} {state:<8}  {cls.description}")
     return 0
 
 
@@ -74,8 +73,15 @@ def _info(args: argparse.Namespace) -> int:
     from cosim.scenario import load_scenario
 
     if args.name in models():
+        from cosim.export import model_identifier
+        from cosim.fmi3_components import model_interfaces
+
         cls = models()[args.name]
         print(f"{cls.name} ({cls.kind}): {cls.description}")
+        names = {"cs": "co-simulation", "me": "model exchange"}
+        for version, interfaces in model_interfaces(cls).items():
+            identifier = model_identifier(cls, 3 if version == "FMI 3.0" else 2)
+            print(f"{version}: {identifier}.fmu, {' and '.join(names[i] for i in interfaces)}")
         for title, ports in (("inputs", cls.inputs), ("outputs", cls.outputs)):
             print(f"{title}:")
             for port in ports:
@@ -113,7 +119,8 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("results") / name
     check_target(out)  # before loading: a bad --out costs nothing
     scenario = load_scenario(args.scenario, assignments=args.set, stop_time=args.stop_time, step=args.step,
-                             algorithm=args.algorithm, cases=args.case)
+                             algorithm=args.algorithm, cases=args.case, interface=args.interface,
+                             solver=args.solver, rtol=args.rtol, atol=args.atol, max_step=args.max_step)
     progress = not args.quiet
 
     def announce(case_name: str, case: object) -> None:
@@ -123,7 +130,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         results = run_scenario(scenario, cases=args.case or None, backend=args.backend,
                                fmu_dir=Path(args.fmu_dir) if args.fmu_dir else None, out=out,
-                               progress=progress, on_case=announce)
+                               progress=progress, on_case=announce, fmi_version=args.fmi)
     except SimulationError as error:
         if error.result is not None and len(error.result):
             print(format_result_set(error.result))
@@ -142,6 +149,16 @@ def _warn(results: object) -> None:
     warnings = dict.fromkeys(w for r in results.results.values() for w in r.metadata.get("warnings", []))
     for warning in warnings:
         print(f"robocosim: warning: {warning}", file=sys.stderr)
+
+
+def _export_ssp(args: argparse.Namespace) -> int:
+    from cosim.ssp import export_scenario_ssp
+
+    path = export_scenario_ssp(args.scenario, args.case, args.set, Path(args.out), args.fmi,
+                               fmu_dir=Path(args.fmu_dir) if args.fmu_dir else None, stop_time=args.stop_time,
+                               step=args.step, parameter_files=args.ssv)
+    print(f"{path}  (run it here with: robocosim run {path}; docs/ssp.md for libcosim, ecos, fmpy)")
+    return 0
 
 
 def _show(args: argparse.Namespace) -> int:
@@ -167,6 +184,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("build", help="build the FMUs of the catalogue models")
     p.add_argument("models", nargs="*", help="model names (default: all)")
     p.add_argument("--out", help="directory for the FMUs (default: fmus/ of the checkout, or the user cache)")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="FMI version: 2 (co-simulation, robocosim_<model>.fmu) or 3 (co-simulation, and model "
+                        "exchange for plants, robocosim_<model>_fmi3.fmu)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_build)
 
@@ -182,7 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run a scenario and print our figures beside the paper's")
     p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
-                   help=f"scenario name or .toml file (default: {DEFAULT_SCENARIO})")
+                   help=f"scenario name, .toml file or .ssp file (default: {DEFAULT_SCENARIO})")
     p.add_argument("--case", action="append", help="run only this case (repeatable)")
     p.add_argument("--set", action="append", default=[], metavar="INST.PARAM=VALUE",
                    help="override a parameter in every case (repeatable), e.g. ctl.Kp=100")
@@ -190,6 +210,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step", type=float, help="communication step H (s)")
     p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"),
                    help="master algorithm for every case (default: the scenario's, else gauss-seidel)")
+    p.add_argument("--interface", choices=("cs", "me"),
+                   help="me: every plant as its FMI 3.0 model-exchange FMU, integrated by the master")
+    p.add_argument("--solver", choices=("rk4", "cvode"),
+                   help="integrator of model-exchange plants (default rk4, with the plant's substeps)")
+    p.add_argument("--rtol", type=float, help="CVODE relative tolerance")
+    p.add_argument("--atol", type=float, help="CVODE absolute tolerance (scaled by each state's nominal)")
+    p.add_argument("--max-step", type=float, help="CVODE's largest internal step (s)")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="run the models' FMI 2.0 (default) or FMI 3.0 co-simulation FMUs")
     p.add_argument("--out", help="result directory (default: results/<scenario>)")
     p.add_argument("--backend", choices=("fmu", "native"), default="fmu",
                    help="run the FMUs (default) or the same models natively")
@@ -197,6 +226,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", action="store_true", help="also write tracking.png")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_run)
+
+    p = sub.add_parser("export-ssp", help="write one case of a scenario as an SSP 1.0 archive for other engines")
+    p.add_argument("scenario", help="scenario name or .toml file")
+    p.add_argument("--case", help="the case to export (needed when the scenario has several)")
+    p.add_argument("--set", action="append", default=[], metavar="INST.PARAM=VALUE",
+                   help="override a parameter (repeatable)")
+    p.add_argument("--stop-time", type=float, help="stop time T (s)")
+    p.add_argument("--step", type=float, help="communication step H (s)")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of the FMUs inside (default 2)")
+    p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
+    p.add_argument("--ssv", action="store_true", help="parameter values in .ssv files instead of inline")
+    p.add_argument("-o", "--out", required=True, help="the .ssp file to write")
+    p.set_defaults(func=_export_ssp)
 
     p = sub.add_parser("show", help="print (and plot) a saved result")
     p.add_argument("path")
@@ -236,6 +278,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("robocosim: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `robocosim run ... | head`: the reader left; say nothing more
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

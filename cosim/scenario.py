@@ -231,6 +231,9 @@ class Overrides:
     algorithm: str | None = None
     interface: str | None = None
     solver: str | None = None
+    rtol: float | None = None
+    atol: float | None = None
+    max_step: float | None = None
 
     @classmethod
     def make(cls, assignments: Iterable[str | tuple[str, str, Any]] | None = None, **values: Any) -> "Overrides":
@@ -261,7 +264,7 @@ class Overrides:
                 components[instance].setdefault("parameters", {})[parameter] = value
         experiment = data.setdefault("experiment", {})
         if isinstance(experiment, dict):
-            for key in ("stop_time", "step", "algorithm", "solver"):
+            for key in ("stop_time", "step", "algorithm", "solver", "rtol", "atol", "max_step"):
                 if getattr(self, key) is not None:
                     experiment[key] = getattr(self, key)
         if self.interface is not None:
@@ -311,11 +314,48 @@ class Scenario:
         return [name for name in self.cases if name in needed]
 
 
+def _is_ssp(path: Path) -> bool:
+    return path.suffix.lower() == ".ssp" or (path.is_dir() and (path / "SystemStructure.ssd").is_file())
+
+
+_SSP_CACHE: dict[tuple[str, int, int], Any] = {}
+
+
+def read_ssp_system(path: Path) -> Any:
+    """An SSP read once per process (:func:`cosim.ssp.read_ssp`), extracted into a temporary
+    folder that lives until the process exits (its FMUs are loaded from there)."""
+    import atexit
+    import shutil
+    import tempfile
+
+    from cosim.ssp import read_ssp
+
+    path = Path(path).resolve()
+    if not path.exists():
+        raise ConfigurationError(f"SSP {path} does not exist")
+    stat = path.stat()
+    key = (str(path), stat.st_mtime_ns, stat.st_size)
+    if key not in _SSP_CACHE:
+        if path.is_dir():
+            _SSP_CACHE[key] = read_ssp(path)
+        else:
+            folder = Path(tempfile.mkdtemp(prefix="robocosim_ssp_"))
+            atexit.register(shutil.rmtree, folder, True)
+            try:
+                _SSP_CACHE[key] = read_ssp(path, folder / "ssp")
+            except BaseException:
+                shutil.rmtree(folder, ignore_errors=True)
+                raise
+    return _SSP_CACHE[key]
+
+
 def scenario_path(name_or_path: str | Path) -> Path:
-    """The file of a shipped scenario name, or the given scenario file."""
+    """The file of a shipped scenario name, or the given scenario (or SSP) file."""
     text = str(name_or_path)
     path = Path(text)
-    if not (text.endswith(".toml") or path.exists()):
+    if path.exists() and _is_ssp(path):
+        return path
+    if not (text.endswith(".toml") or text.endswith(".ssp") or path.exists()):
         path = _builtin_dir() / f"{text}.toml"
         if not path.is_file():
             raise ScenarioError(f"unknown scenario {text!r}; known scenarios: {', '.join(scenario_names())}")
@@ -329,7 +369,7 @@ def scenario_path(name_or_path: str | Path) -> Path:
 def load_scenario(name_or_path: str | Path, assignments: Iterable[str | tuple[str, str, Any]] | None = None,
                   stop_time: float | None = None, step: float | None = None, algorithm: str | None = None,
                   interface: str | None = None, solver: str | None = None,
-                  cases: Iterable[str] | None = None) -> Scenario:
+                  cases: Iterable[str] | None = None, **tolerances: float | None) -> Scenario:
     """Load and validate a scenario, with overrides applied to every case.
 
     Parameters
@@ -342,6 +382,8 @@ def load_scenario(name_or_path: str | Path, assignments: Iterable[str | tuple[st
         Experiment overrides; ``interface="me"`` runs every plant as model exchange.
     cases : list of str, optional
         Load only these cases (and those they carry from); default all.
+    rtol, atol, max_step : float, optional
+        Model-exchange solver settings for every case.
 
     Raises
     ------
@@ -349,8 +391,12 @@ def load_scenario(name_or_path: str | Path, assignments: Iterable[str | tuple[st
         Every problem of the file and the overrides, one line each.
     """
     path = scenario_path(name_or_path)
-    return scenario_from_dict(load_toml(path), path, assignments=assignments, stop_time=stop_time, step=step,
-                              algorithm=algorithm, interface=interface, solver=solver, cases=cases)
+    if _is_ssp(path):  # an SSP on its own: its system, nothing tracked
+        data: dict[str, Any] = {"title": f"SSP {path.name}", "source": str(path), "system": str(path)}
+    else:
+        data = load_toml(path)
+    return scenario_from_dict(data, path, assignments=assignments, stop_time=stop_time, step=step,
+                              algorithm=algorithm, interface=interface, solver=solver, cases=cases, **tolerances)
 
 
 def scenario_from_dict(data: Mapping[str, Any], path: str | Path = "<scenario>", **options: Any) -> Scenario:
@@ -385,6 +431,14 @@ def _build(path: Path, data: dict[str, Any], table: schema.ScenarioFile, overrid
     tracking = tuple(Tracking.from_table(t) for t in table.tracking)
     report_metrics = tuple(table.report.metrics) if table.report.metrics is not None else DEFAULT_REPORT
     base = {k: data[k] for k in SYSTEM_KEYS if k in data}
+    if table.system is not None:  # system = "file.ssp": the SSP's system, the file's tables on top
+        ssp_path = Path(table.system).expanduser()
+        if not ssp_path.is_absolute():
+            ssp_path = path.parent / ssp_path
+        if not _is_ssp(ssp_path):
+            raise ConfigurationError(f"{where}: system = {table.system!r} is not an SSP (.ssp file or a folder "
+                                     "with SystemStructure.ssd)")
+        base = _deep_merge(copy.deepcopy(read_ssp_system(ssp_path).system), base)
     all_tables = table.cases or {"run": schema.CaseTable(paper=table.paper)}
     for name in all_tables:
         if not valid_case_name(name):

@@ -24,7 +24,7 @@ from cosim.metrics import METRIC_COLUMNS
 
 __all__ = [
     "ScenarioFile", "SystemTable", "CaseTable", "ComponentTable", "ExperimentTable", "TrackingTable",
-    "ClaimTable", "ClaimSideTable", "ReportTable", "parse", "ALGORITHMS", "CLAIM_OPS", "INTERFACES", "SOLVERS",
+    "ClaimTable", "ClaimSideTable", "ReportTable", "ConnectionTarget", "parse", "ALGORITHMS", "CLAIM_OPS", "INTERFACES", "SOLVERS",
 ]
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -40,11 +40,25 @@ ClaimOp = Literal[CLAIM_OPS]  # type: ignore[valid-type]
 
 #: A parameter value as TOML gives it: a scalar, a vector or a matrix (nested lists).
 ParameterValue = TypeAliasType("ParameterValue", Union[bool, int, float, str, list["ParameterValue"]])
-Connections = dict[str, Union[str, list[str]]]
 
 
-class _Table(BaseModel):
+class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+class ConnectionTarget(_Strict):
+    """A connection's input with a linear transformation: ``input = factor * output + offset``."""
+
+    to: str
+    factor: float = 1.0
+    offset: float = 0.0
+
+
+Target = Union[str, ConnectionTarget]
+Connections = dict[str, Union[Target, list[Target]]]
+
+
+_Table = _Strict
 
 
 class ExperimentTable(_Table):
@@ -55,6 +69,7 @@ class ExperimentTable(_Table):
     start_time: float | None = None
     algorithm: Algorithm | None = None
     solver: Solver | None = None
+    substeps: int | None = None
     rtol: float | None = None
     atol: float | None = None
     max_step: float | None = None

@@ -82,21 +82,33 @@ class ComponentSpec:
 
 @dataclass(frozen=True)
 class Connection:
-    """Output ``source`` (instance, scalar variable) drives input ``target``."""
+    """Output ``source`` (instance, scalar variable) drives input ``target``:
+    ``target = factor * source + offset`` (an SSP's LinearTransformation or unit conversion;
+    written ``"src" = { to = "dst", factor = 2.0 }`` in a system file)."""
 
     source: tuple[str, str]
     target: tuple[str, str]
+    factor: float = 1.0
+    offset: float = 0.0
+
+    @property
+    def transformed(self) -> bool:
+        return self.factor != 1.0 or self.offset != 0.0
 
     def __str__(self) -> str:
-        return f"{'.'.join(self.source)} -> {'.'.join(self.target)}"
+        text = f"{'.'.join(self.source)} -> {'.'.join(self.target)}"
+        if self.transformed:
+            text += f" (x {self.factor:g} + {self.offset:g})"
+        return text
 
 
 @dataclass(frozen=True)
 class SystemDescription:
     """Components, connections and the fixed-step experiment (times in s).
 
-    Build it with :func:`system_from_dict`, which validates it; ``solver``, ``rtol``,
-    ``atol`` and ``max_step`` apply to model-exchange components.
+    Build it with :func:`system_from_dict`, which validates it; ``solver``, ``substeps``
+    (RK4 steps per communication step; default each plant's own ``substeps``), ``rtol``,
+    ``atol`` and ``max_step`` (CVODE) apply to model-exchange components.
     """
 
     components: Mapping[str, ComponentSpec]
@@ -106,10 +118,18 @@ class SystemDescription:
     start_time: float = 0.0
     algorithm: str = "gauss-seidel"
     solver: str = "rk4"
-    rtol: float = 1e-8
-    atol: float = 1e-10
+    substeps: int | None = None
+    rtol: float | None = None
+    atol: float | None = None
     max_step: float | None = None
     source: str = "<system>"
+
+    def solver_settings(self) -> Any:
+        """The model-exchange integration settings (:class:`cosim.fmi3_components.SolverSettings`)."""
+        from cosim.fmi3_components import SolverSettings
+
+        values = {k: getattr(self, k) for k in ("substeps", "rtol", "atol", "max_step") if getattr(self, k) is not None}
+        return SolverSettings(solver=self.solver, **values)
 
     @property
     def steps(self) -> int:
@@ -199,31 +219,12 @@ def _catalogue_variables(model: str) -> dict[str, VariableSpec]:
 
 
 def _fmu_variables(path: Path | None) -> dict[str, VariableSpec]:
-    from fmpy import read_model_description
+    """Variables of an external FMI 2.0 or 3.0 FMU (:func:`cosim.fmi3_components.read_fmu`)."""
+    from cosim.fmi3_components import read_fmu
 
     if path is None or not Path(path).exists():
         raise ConfigurationError(f"FMU {path} does not exist")
-    try:
-        description = read_model_description(str(path))
-    except Exception as error:  # fmpy raises anything from BadZipFile to lxml errors
-        first = str(error).splitlines()[0] if str(error) else type(error).__name__
-        raise ConfigurationError(f"cannot read FMU {path}: {first}") from None
-    if description.coSimulation is None:
-        raise ConfigurationError(f"{path} is not a co-simulation FMU")
-    result = {}
-    roles = {"input": "input", "output": "output", "parameter": "parameter"}
-    for v in description.modelVariables:
-        if v.causality not in roles:
-            continue
-        start = v.start
-        if start is not None and v.type == "Real":
-            start = float(start)
-        result[v.name] = VariableSpec(
-            name=v.name, value_reference=v.valueReference, type=v.type, causality=v.causality,
-            variability=v.variability or "continuous", start=start,
-            unit=v.unit or (v.declaredType.unit if v.declaredType is not None else "") or "",
-            description=v.description or "", role=roles[v.causality], owner=v.name, index=0)
-    return result
+    return read_fmu(Path(path)).variables
 
 
 # -- checks (each appends one line per problem) ----------------------------------------------
@@ -263,6 +264,8 @@ def _check_experiment(system: SystemDescription, problems: list[str]) -> None:
         value = getattr(system, key)
         if value is not None and not (math.isfinite(value) and value > 0):
             problems.append(f"{where}: experiment.{key} must be a positive number, got {value!r}")
+    if system.substeps is not None and not 1 <= system.substeps <= 100_000:
+        problems.append(f"{where}: experiment.substeps must be between 1 and 100000, got {system.substeps!r}")
     if not system.components:
         problems.append(f"{where}: no components")
 
@@ -291,6 +294,19 @@ def _check_component(spec: ComponentSpec, where: str, problems: list[str]) -> No
             problems.append(
                 f"{where}: {spec.name}: interface = \"me\" needs a plant; {spec.model} is a {model_class.kind} "
                 "(controllers, references and sources run as co-simulation)")
+    elif spec.interface in schema.INTERFACES:
+        from cosim.fmi3_components import check_interface, check_model_exchange, read_fmu
+
+        info = read_fmu(Path(spec.fmu))
+        try:
+            check_interface(spec.interface, info.interfaces, f"{spec.name} ({Path(spec.fmu).name})")
+            if spec.interface == "me":
+                check_model_exchange(info, f"{spec.name} ({Path(spec.fmu).name})")
+                if info.fmi_version == "2.0":
+                    raise ConfigurationError(f"{spec.name} ({Path(spec.fmu).name}): the master integrates "
+                                             "FMI 3.0 model-exchange FMUs only; this one is FMI 2.0")
+        except ConfigurationError as error:
+            problems.append(f"{where}: {error}")
     if spec.interface not in schema.INTERFACES:
         problems.append(f"{where}: {spec.name}: unknown interface {spec.interface!r}; valid: cs, me")
 
@@ -510,7 +526,9 @@ def system_from_table(table: schema.SystemTable, source: str) -> SystemDescripti
         components[name] = dataclasses.replace(spec, parameters=flat)
     connections: list[Connection] = []
     for src_text, targets in table.connections.items():
-        for dst_text in targets if isinstance(targets, list) else [targets]:
+        for target in targets if isinstance(targets, list) else [targets]:
+            transform = target if isinstance(target, schema.ConnectionTarget) else schema.ConnectionTarget(to=target)
+            dst_text = transform.to
             broken = set(table.components) - set(components)
             sources = _expand_end(src_text, components, source, problems, broken)
             destinations = _expand_end(dst_text, components, source, problems, broken)
@@ -521,7 +539,11 @@ def system_from_table(table: schema.SystemTable, source: str) -> SystemDescripti
                     f"{source}: connection {src_text} -> {dst_text}: {len(sources)} outputs "
                     f"but {len(destinations)} inputs")
                 continue
-            connections.extend(Connection(s, d) for s, d in zip(sources, destinations))
+            if not (math.isfinite(transform.factor) and math.isfinite(transform.offset)):
+                problems.append(f"{source}: connection {src_text} -> {dst_text}: factor and offset must be finite")
+                continue
+            connections.extend(Connection(s, d, transform.factor, transform.offset)
+                               for s, d in zip(sources, destinations))
     if problems:
         raise ConfigurationError.from_problems(list(dict.fromkeys(problems)))
     system = SystemDescription(
@@ -529,7 +551,6 @@ def system_from_table(table: schema.SystemTable, source: str) -> SystemDescripti
         step=experiment.step, stop_time=experiment.stop_time,
         start_time=experiment.start_time if experiment.start_time is not None else 0.0,
         algorithm=experiment.algorithm or "gauss-seidel", solver=experiment.solver or "rk4",
-        rtol=experiment.rtol if experiment.rtol is not None else 1e-8,
-        atol=experiment.atol if experiment.atol is not None else 1e-10,
-        max_step=experiment.max_step, source=source)
+        substeps=experiment.substeps, rtol=experiment.rtol, atol=experiment.atol, max_step=experiment.max_step,
+        source=source)
     return system.validate()

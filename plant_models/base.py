@@ -22,11 +22,15 @@ from __future__ import annotations
 import itertools
 import math
 import re
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
-from typing import Any, ClassVar, Iterator
+from typing import Any, ClassVar
 
 import numpy as np
+
+from plant_models.errors import ParameterError
+from plant_models.integrators import stepper
 
 __all__ = [
     "ParameterError",
@@ -41,10 +45,6 @@ __all__ = [
 ]
 
 ParameterValue = float | int | bool | str
-
-
-class ParameterError(ValueError):
-    """A parameter value (or combination of values) that the model cannot accept."""
 
 
 @dataclass(frozen=True)
@@ -392,6 +392,11 @@ class Plant(Model):
     :meth:`derivatives` and :meth:`initial_state`, and add ``INTEGRATION_PARAMETERS`` to
     their parameters. By default each output port copies the state segment of the same
     name; override :meth:`evaluate` for anything else.
+
+    The state ``self.x`` is a float array updated in place (its identity does not change);
+    inside :meth:`advance` the integrator works on it as a list of Python floats, which
+    for a handful of states is several times cheaper than numpy arithmetic. A motion that
+    leaves the range of floats (a diverged run) leaves a NaN state, for the master to report.
     """
 
     kind = "plant"
@@ -400,8 +405,6 @@ class Plant(Model):
     state_attributes = ("x",)
 
     def setup(self) -> None:
-        from plant_models.integrators import stepper  # late: integrators imports this module
-
         self._step = stepper(self.p.integrator)
         self._substeps = self.p.substeps
         offsets: dict[str, slice] = {}
@@ -421,8 +424,12 @@ class Plant(Model):
         """State at the start of a run, from the parameters."""
         raise NotImplementedError
 
-    def derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
-        """``dx/dt`` at ``(t, x)`` with the current inputs ``self.u``."""
+    def derivatives(self, t: float, x: Sequence[float]) -> list[float]:
+        """``dx/dt`` at ``(t, x)`` with the current inputs ``self.u``.
+
+        ``x`` is any sequence of floats in the layout of ``states`` (the integrators pass a
+        list); the result is a list of floats of the same length.
+        """
         raise NotImplementedError
 
     def evaluate(self, t: float) -> None:
@@ -432,10 +439,32 @@ class Plant(Model):
     def advance(self, t: float, dt: float) -> None:
         n = self._substeps
         h = dt / n
-        x = self.x
-        for k in range(n):
-            x = self._step(self.derivatives, t + k * h, x, h)
-        self.x = x
+        x = self.x.tolist()
+        try:
+            for k in range(n):
+                x = self._step(self.derivatives, t + k * h, x, h)
+        except (ValueError, ArithmeticError) as error:
+            if not _left_float_range(error):
+                raise
+            x = [math.nan] * len(x)
+        if not math.isfinite(sum(x)):
+            x = [math.nan] * len(x)
+        self.x[:] = x
+
+
+def _left_float_range(error: Exception) -> bool:
+    """Whether ``error`` is how Python float arithmetic reports a motion that has diverged
+    (``math.cos(inf)``, an overflow, a division by a zero that NaN or inf produced).
+
+    numpy arithmetic would have returned inf or NaN there; :meth:`Plant.advance` sets the
+    state to NaN instead, so that the master's check of non-finite outputs names the variable
+    and the time, as it does for any diverged run (a plant's own ParameterError is raised).
+    """
+    if isinstance(error, ParameterError):
+        return False
+    if isinstance(error, ValueError):
+        return str(error) == "math domain error"
+    return isinstance(error, (OverflowError, ZeroDivisionError))
 
 
 class Source(Model):

@@ -72,8 +72,10 @@ def exact_sampled_loop(step, n, delayed):
         big = expm(np.block([[a, b[:, None]], [np.zeros((1, 3))]]) * step)
         phi, gamma = big[:2, :2], big[:2, 2]
         x = np.zeros(2)
-        previous = np.zeros(2)  # what a Jacobi controller saw one step earlier (start values)
-        r_previous = 0.0
+        # what a Jacobi controller saw one step earlier; at t0 the consistent initial exchange
+        # gives it the values at t0 (as libcosim and ecos do)
+        previous = x.copy()
+        r_previous = TARGET[axis]
         for i in range(n + 1):
             q[i, axis] = x[0]
             if delayed:

@@ -27,7 +27,7 @@ _spec.loader.exec_module(bad_inputs)
 CATALOGUE = {item.id: item for item in bad_inputs.catalogue()}
 
 # a few seconds of simulation on either backend: long enough to interrupt, short for CI
-LONG = bad_inputs.BASE.replace("step = 0.01\nstop_time = 0.5", "step = 0.001\nstop_time = 30.0")
+LONG = bad_inputs.BASE.replace("step = 0.01\nstop_time = 0.5", "step = 0.001\nstop_time = 300.0")
 
 
 @pytest.fixture(scope="module")
@@ -105,7 +105,7 @@ def test_interrupt_saves_what_was_done(tmp_path, fmu_dir, backend, signum, statu
     assert saved["a"].status == "completed" and saved["b"].status == "interrupted"
     assert saved.status == "interrupted"
     recorded = saved["b"].metadata["recorded_until"]
-    assert 0.0 < recorded < 30.0 and len(saved["b"].timeseries) > 10
+    assert 0.0 < recorded < 300.0 and len(saved["b"].timeseries) > 10
     assert list(Path(env["TMPDIR"]).iterdir()) == []  # the FMU extraction folders are gone
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".out.partial")] == []
 

@@ -168,6 +168,13 @@ def catalogue() -> list[BadInput]:
     add("cli-info-unknown", c, ["info", "no_such_thing"])
     add("cli-build-unknown-model", c, ["build", "--out", O, "no_such_model"])
     add("cli-unknown-scenario", c, ["run", "no_such_scenario", "--out", O])
+    add("cli-unknown-solver", c, run + ["--interface", "me", "--solver", "euler"])
+    add("cli-unknown-interface", c, run + ["--interface", "hybrid"])
+    add("cli-rtol-zero", c, run + ["--interface", "me", "--solver", "cvode", "--rtol", "0"])
+    add("cli-atol-negative", c, run + ["--interface", "me", "--solver", "cvode", "--atol", "-1e-8"])
+    add("cli-max-step-nan", c, run + ["--interface", "me", "--solver", "cvode", "--max-step", "nan"])
+    add("cli-me-on-native", c, run + ["--interface", "me", "--backend", "native"])
+    add("cli-unknown-fmi-version", c, run + ["--fmi", "4"])
 
     # -- --set ---------------------------------------------------------------------------
     c = "--set"
@@ -251,6 +258,13 @@ def catalogue() -> list[BadInput]:
         setup=_file("notzip.fmu", b"this is not a zip"))
     add("comp-fmu-directory", c, run, scenario=replace('model = "scara"\n', 'fmu = "somedir"\n'),
         setup=lambda tmp: (tmp / "somedir").mkdir())
+    add("comp-me-on-controller", c, run, scenario=replace('model = "scara_computed_torque"\n',
+                                                          'model = "scara_computed_torque"\ninterface = "me"\n'))
+    add("comp-unknown-interface", c, run, scenario=replace('model = "scara"\n', 'model = "scara"\ninterface = "dae"\n'))
+    add("comp-feedthrough-string", c, run, scenario=replace('model = "scara"\n', 'model = "scara"\nfeedthrough = "no"\n'))
+    add("exp-unknown-solver", "experiment", run, scenario=replace("stop_time = 0.5", 'stop_time = 0.5\nsolver = "euler"'))
+    add("exp-substeps-zero", "experiment", run, scenario=replace("stop_time = 0.5", "stop_time = 0.5\nsubsteps = 0"))
+    add("exp-rtol-zero", "experiment", run, scenario=replace("stop_time = 0.5", "stop_time = 0.5\nrtol = 0.0"))
     c = "parameters"
     add("par-unknown", c, run, scenario=replace("Kp = 200.0, Kd = 20.0", "Kp = 200.0, Kq = 20.0"))
     add("par-string-for-number", c, run, scenario=replace("Kp = 200.0, Kd = 20.0", 'Kp = "a", Kd = 20.0'))
