@@ -421,7 +421,9 @@ def _release_pythonfmu_state(dll: Any) -> None:
     and then, with glibc's "corrupted double-linked list" after all results are saved.
     Calling the exported ``finalizePythonInterpreter`` ourselves, right after each
     instantiation, empties the pointer, so that both destructors find nothing to release
-    (docs/architecture.md, "Known pythonfmu 0.7 defects worked around").
+    (docs/architecture.md, "Known pythonfmu 0.7 defects worked around"). Our own FMUs'
+    adapter already does this for any host (``cosim.fmu_slave``); here it also covers
+    pythonfmu 0.7 FMUs built elsewhere (a second call finds the pointer empty).
     """
     try:
         finalize = dll.finalizePythonInterpreter

@@ -225,6 +225,51 @@ _decref.argtypes = [ctypes.py_object]
 _decref.restype = None
 
 
+def _loaded_library(resources: str, identifier: str) -> ctypes.CDLL | None:
+    """The FMU's own shared library (Linux layout), if it is loaded; a new reference to it."""
+    import os
+    from pathlib import Path
+
+    library = Path(resources).parent / "binaries" / "linux64" / f"{identifier}.so"
+    try:
+        return ctypes.CDLL(str(library), mode=os.RTLD_NOLOAD | os.RTLD_NOW)
+    except OSError:
+        return None
+
+
+def _release_pythonfmu_state(resources: str | None, identifier: str) -> None:
+    """Empty pythonfmu 0.7's per-library ``PyState`` pointer now, so that exit cannot crash.
+
+    pythonfmu 0.7's library keeps a global ``std::shared_ptr<PyState>``, released by two
+    destructors: its C++ static destructor and an ELF destructor that calls the exported
+    ``finalizePythonInterpreter``. glibc pins the first such library a process loads (its
+    ``STB_GNU_UNIQUE`` symbols), so those run at ``exit()``, static destructor first, and
+    the second then writes into the freed block: now and then glibc aborts with "corrupted
+    double-linked list" after the host's work is done (docs/architecture.md). The object is
+    idle in a Python host and no instance holds it, so this instance, while the wrapper
+    constructs it, calls ``finalizePythonInterpreter`` of the library it runs in: both
+    destructors then find nothing. Only on Linux (the defect is glibc's exit order), and
+    only for the library already loaded from this FMU (``RTLD_NOLOAD``), so a build, which
+    instantiates the class without any library, does nothing.
+    """
+    if not resources or not sys.platform.startswith("linux"):
+        return
+    handle = _loaded_library(resources, identifier)
+    if handle is None:  # not running in an FMU (a build), or another layout
+        return
+    try:
+        finalize = handle.finalizePythonInterpreter
+    except AttributeError:  # not pythonfmu 0.7's wrapper
+        finalize = None
+    if finalize is not None:
+        finalize.argtypes = []
+        finalize.restype = None
+        finalize()
+    import _ctypes
+
+    _ctypes.dlclose(handle._handle)  # give back the reference RTLD_NOLOAD took
+
+
 def _contained(fallback: Callable[..., Any]) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """Make a (rarely called) FMI entry point contain every exception (see the module docstring).
 
@@ -302,6 +347,7 @@ class ModelSlave(Fmi2Slave):
         self._inputs_view: Any = None
         self._spare_taken = False
         self._queue_refs_healthy = 0
+        _release_pythonfmu_state(self.resources, type(self).__name__)
 
     def to_xml(self, model_options: dict[str, str] = dict()) -> Any:  # noqa: B006 -- pythonfmu's signature
         """pythonfmu's modelDescription (only used while building; ``cosim.export`` writes the real one)."""

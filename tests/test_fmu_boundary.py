@@ -237,6 +237,33 @@ def test_repeated_load_and_free_cycles(fmu_dir):
     assert assert_healthy(result) == ["freed"]
 
 
+def test_the_adapter_finds_the_library_it_runs_in(fmu_dir):
+    """The exit-time work-around (``_release_pythonfmu_state``) calls pythonfmu 0.7's
+    ``finalizePythonInterpreter`` of the library the slave runs in: that library must be
+    found, loaded, from the slave's resources folder and class name, and export it."""
+    import _ctypes
+    import gc
+
+    from cosim.components import FmuCache, FmuComponent
+    from cosim.export import fmu_path
+    from cosim.fmu_slave import ModelSlave, _loaded_library
+    from cosim.system import ComponentSpec, component_variables
+
+    cache = FmuCache()
+    c = FmuComponent("c", component_variables(ComponentSpec("c", model="scara")), fmu_path("scara", fmu_dir),
+                     {}, cache)
+    try:
+        c.start(0.0, 1.0)
+        slave = next(o for o in gc.get_objects() if isinstance(o, ModelSlave) and o.instance_name == "c")
+        library = _loaded_library(slave.resources, type(slave).__name__)
+        assert library is not None and hasattr(library, "finalizePythonInterpreter")
+        _ctypes.dlclose(library._handle)
+        assert _loaded_library(str(fmu_dir / "nowhere" / "resources"), "robocosim_scara") is None
+    finally:
+        c.close()
+        cache.cleanup()
+
+
 # -- the value-reference layout -----------------------------------------------------------------
 
 
