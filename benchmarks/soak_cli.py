@@ -9,7 +9,9 @@ Rerun with::
 Kinds, taken in turn: ``plain`` (scara_pid_step), ``plot`` (the same with ``--plot``),
 ``fail`` (a gain that makes the loop diverge: the run stops, exit 1) and ``interrupt``
 (SIGINT after a random time, by default 0.8-3.5 s, as Ctrl-C would; how an interrupted run ends is the
-master's business, so for those only crashes are told apart from other exits). A crash
+master's business, so for those only crashes are told apart from other exits); and
+``fmpy``, not the CLI: a plain fmpy host (``fmpy.simulate_fmu``) running seed 004's three
+FMUs in one process, as another tool would. A crash
 is an exit by a signal or with 134 (abort: glibc's heap checks) or 139 (SIGSEGV); its
 stderr tail is printed. Every run gets its own empty directory; the FMUs are built once,
 before the runs, into a directory of their own.
@@ -30,7 +32,14 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-KINDS = ("plain", "plot", "fail", "interrupt")
+KINDS = ("plain", "plot", "fail", "interrupt", "fmpy")
+FMPY_HOST = """
+import sys
+from fmpy import simulate_fmu
+from cosim.export import ensure_fmus
+for path in ensure_fmus(["joint_reference_3", "scara_computed_torque", "scara"]).values():
+    simulate_fmu(str(path), stop_time=0.05, step_size=1e-3)
+"""
 CRASH_CODES = {134, 139}
 
 
@@ -45,6 +54,8 @@ def _unpack(rev: str, target: Path) -> Path:
 
 
 def _command(kind: str, scenario: str, out: Path) -> list[str]:
+    if kind == "fmpy":
+        return [sys.executable, "-c", FMPY_HOST]
     cli = [sys.executable, "-c", "import sys; from cosim.cli import main; sys.exit(main())"]
     args = ["run", scenario, "--out", str(out)]
     if kind == "plot":
