@@ -132,10 +132,16 @@ class NativeComponent(Component):
 
 
 class FmuCache:
-    """Extracts each FMU file once per run, and removes the extracted files afterwards."""
+    """Extracts each FMU file once per run (or per worker, when shared across runs), and
+    removes the extracted files afterwards.
+
+    An FMU is known by its path *and* its file's size and modification time, so an FMU
+    rebuilt at the same path while the cache lives (``run`` rebuilding a stale one) is
+    extracted afresh instead of the old extraction being reused.
+    """
 
     def __init__(self) -> None:
-        self._dirs: dict[Path, tuple[str, Any]] = {}
+        self._dirs: dict[tuple[Path, int, int], tuple[str, Any]] = {}
         self._root = Path(tempfile.mkdtemp(prefix="robocosim_run_"))
 
     def get(self, path: Path) -> tuple[str, Any]:
@@ -143,11 +149,13 @@ class FmuCache:
         from fmpy import extract, read_model_description
 
         path = Path(path).resolve()
-        if path not in self._dirs:
+        status = path.stat()
+        key = (path, status.st_mtime_ns, status.st_size)
+        if key not in self._dirs:
             description = read_model_description(str(path))
             unzipped = extract(str(path), unzipdir=str(self._root / f"{len(self._dirs)}_{path.stem}"))
-            self._dirs[path] = (unzipped, description)
-        return self._dirs[path]
+            self._dirs[key] = (unzipped, description)
+        return self._dirs[key]
 
     def cleanup(self) -> None:
         shutil.rmtree(self._root, ignore_errors=True)

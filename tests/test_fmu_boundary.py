@@ -408,3 +408,28 @@ def test_fmu_and_native_evaluate_equally_often(fmu_dir, monkeypatch):
     assert counts["fmu"] == counts["native"]
     steps = system.steps
     assert sum(1 for c in counts["fmu"] if c[:2] == ("scara_pid", "evaluate")) == steps + 1
+
+
+def test_the_fmu_cache_extracts_an_fmu_rebuilt_at_the_same_path_afresh(fmu_dir, tmp_path):
+    """A cache shared across runs (a sweep worker's) must not hand out the extraction of an
+    FMU that has since been rebuilt at the same path."""
+    import os
+    import shutil
+
+    from cosim.components import FmuCache
+    from cosim.export import fmu_path
+
+    fmu = tmp_path / "m.fmu"
+    cache = FmuCache()
+    try:
+        shutil.copyfile(fmu_path("mass_spring_damper_3", fmu_dir), fmu)
+        first_dir, first = cache.get(fmu)
+        assert cache.get(fmu)[0] == first_dir  # the same file: the same extraction
+        stamp = fmu.stat().st_mtime_ns
+        shutil.copyfile(fmu_path("scara", fmu_dir), fmu)
+        os.utime(fmu, ns=(stamp + 10**9, stamp + 10**9))
+        second_dir, second = cache.get(fmu)
+        assert second_dir != first_dir
+        assert (first.modelName, second.modelName) == ("robocosim_mass_spring_damper_3", "robocosim_scara")
+    finally:
+        cache.cleanup()
