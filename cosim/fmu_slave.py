@@ -237,6 +237,20 @@ def _loaded_library(resources: str, identifier: str) -> ctypes.CDLL | None:
         return None
 
 
+def _python_started_by_pythonfmu() -> bool:
+    """Whether this interpreter was started by pythonfmu's library for a non-Python host.
+
+    pythonfmu 0.7's ``PyState`` calls ``Py_Initialize()`` itself when the host has not
+    started Python (a C or C++ host such as the ecos command-line tool); its destructor then
+    ends with ``Py_Finalize``, so destroying it while a slave is being built finalizes the
+    running interpreter under us (the host's main thread exits inside the FMU and the process
+    hangs as a zombie). Such an interpreter has no command line: ``sys.orig_argv`` is empty,
+    where a Python process (``python``, ``python -c``, the REPL, a Jupyter kernel) has at
+    least the interpreter's own name in it.
+    """
+    return not getattr(sys, "orig_argv", None)
+
+
 def _release_pythonfmu_state(resources: str | None, identifier: str) -> None:
     """Empty pythonfmu 0.7's per-library ``PyState`` pointer now, so that exit cannot crash.
 
@@ -248,12 +262,16 @@ def _release_pythonfmu_state(resources: str | None, identifier: str) -> None:
     double-linked list" after the host's work is done (docs/architecture.md). The object is
     idle in a Python host and no instance holds it, so this instance, while the wrapper
     constructs it, calls ``finalizePythonInterpreter`` of the library it runs in: both
-    destructors then find nothing. Only on Linux (the defect is glibc's exit order), and
-    only for the library already loaded from this FMU (``RTLD_NOLOAD``), so a build, which
-    instantiates the class without any library, does nothing.
+    destructors then find nothing. Only on Linux (the defect is glibc's exit order), only
+    for the library already loaded from this FMU (``RTLD_NOLOAD``), so a build, which
+    instantiates the class without any library, does nothing, and never when the
+    ``PyState`` started this interpreter (a non-Python host, :func:`_python_started_by_pythonfmu`):
+    there its destructor is ``Py_Finalize``, which must wait for the host's exit.
     """
     if not resources or not sys.platform.startswith("linux"):
         return
+    if _python_started_by_pythonfmu():
+        return  # the PyState owns this interpreter: destroying it now would finalize Python under us
     handle = _loaded_library(resources, identifier)
     if handle is None:  # not running in an FMU (a build), or another layout
         return
