@@ -365,7 +365,7 @@ class ResultSet:
         if statuses is not None and statuses != {c: r.status for c, r in results.items()}:
             raise ResultError(f"{directory} is inconsistent: the case statuses in {SET_FILE} differ from the cases'")
         if status is not None and status != loaded.status:
-            raise ResultError(f"{directory} is inconsistent: {SET_FILE} says {status}, its cases say {loaded.status}")
+            raise ResultError(f"{directory} is inconsistent: {SET_FILE} says {status!r}, its cases say {loaded.status}")
         return loaded
 
     def __eq__(self, other: object) -> bool:

@@ -10,7 +10,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import robocosim
@@ -158,6 +158,7 @@ CASE_KEYS = ["scenario", "case", "title", "backend", "algorithm", "step", "start
 @FAST
 @given(st.sampled_from([("resultset.json", k) for k in SET_KEYS] + [("a/result.json", k) for k in CASE_KEYS]),
        toml_values)
+@example(("resultset.json", "status"), "\x1e\r")  # found by hypothesis: a line break inside the message
 def test_any_field_of_the_metadata_loads_or_is_a_robocosim_error(tmp_path_factory, good_result, where, value):
     copy_dir = tmp_path_factory.mktemp("fields") / "result"
     shutil.copytree(good_result, copy_dir)

@@ -227,7 +227,7 @@ def saved(tmp_path):
     (lambda d: (d / "b" / "timeseries.parquet").write_bytes(b"PAR1 not really"), "corrupt"),
     (lambda d: _edit_json(d / "a" / "result.json", status="running"), "unknown status"),
     (lambda d: _edit_json(d / "a" / "result.json", status="failed"), "case statuses"),
-    (lambda d: _edit_json(d / "resultset.json", status="failed"), "resultset.json says failed"),
+    (lambda d: _edit_json(d / "resultset.json", status="failed"), "resultset.json says 'failed'"),
     (lambda d: _edit_json(d / "resultset.json", cases=["a", "../a"]), "must list case names"),
     (lambda d: _edit_json(d / "a" / "result.json", rows=3), "result.json 3"),
 ])
