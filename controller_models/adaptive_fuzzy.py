@@ -34,6 +34,16 @@ which is eq. (20) with its factors ordered so that the shapes work, and with the
 disturbance torque ``d`` on a robot at rest, ``f^ -> -D^-1 d``). The law is integrated at
 the controller's sample time with explicit Euler in :meth:`advance`:
 ``theta(t + h) = theta(t) + h gamma zeta(x(t)) X(t)^T P B``.
+
+Units of the error in the adaptation law
+----------------------------------------
+``adaptation_scale`` (one factor per joint, default 1) multiplies joint i's ``e_i`` and
+``e'_i`` in eq. (20) only: ``theta^' = gamma zeta(x) (S X)^T P B`` with
+``S = diag(s, s)``, while ``f^``, the control law and everything else stay in SI.
+``adaptation_scale = (180/pi, 180/pi, 1000)`` is the reading in which the paper fed its
+adaptation the tracking error in deg, deg, mm (docs/fidelity.md, seed 004, readings of
+simulation 3); with ``Q = I`` (P block-diagonal per joint) it acts as a per-joint adaptation
+gain ``gamma s_i``.
 """
 from __future__ import annotations
 
@@ -89,6 +99,9 @@ class ScaraAdaptiveFuzzy(ComputedTorque):
                   "standard deviation of the Gaussian sets exp(-(x-c)^2/(2 sigma^2)) per input",
                   group="control"),
         Parameter("gamma", 8000.0, "", "adaptation gain of eq. (20)", min=0.0, group="control"),
+        Parameter("adaptation_scale", (1.0,) * N_JOINTS, "",
+                  "factor on joint i's error e_i, e'_i in the adaptation law (eq. 20) only, e.g. 180/pi, "
+                  "180/pi, 1000 to adapt on deg, deg, mm; 1 = SI", group="control"),
         Parameter("Q", _IDENTITY6, "", "positive definite weight of the Lyapunov equation A^T P + P A = -Q",
                   group="control"),
         Parameter("theta0", _ZERO_THETA, "", "initial consequent centres theta^ (27 rules x 3 joints)",
@@ -104,7 +117,7 @@ class ScaraAdaptiveFuzzy(ComputedTorque):
     def setup(self) -> None:
         super().setup()
         p = self.p
-        for name in ("xc", "sigma"):
+        for name in ("xc", "sigma", "adaptation_scale"):
             for i, value in enumerate(getattr(p, name), start=1):
                 if not value > 0.0:
                     raise ParameterError(f"{self.name}.{name}[{i}] = {value:g} must be > 0")
@@ -119,7 +132,8 @@ class ScaraAdaptiveFuzzy(ComputedTorque):
             raise ParameterError(f"{self.name}.Kp and Kd must be > 0 (A must be Hurwitz for eq. 17)")
         self.A, self.B = error_dynamics(p.Kp, p.Kd)
         self.P = lyapunov_matrix(self.A, q_weight)
-        self._gain = p.gamma * (self.P @ self.B)  # gamma P B: X^T (gamma P B) is eq. (20)'s row factor
+        scale = np.tile(np.asarray(p.adaptation_scale, dtype=float), 2)  # S = diag(s, s) on X = (e, e')
+        self._gain = p.gamma * (scale[:, None] * (self.P @ self.B))  # (S X)^T (gamma P B) = X^T (gamma S P B)
         self.basis = FuzzyBasis([gaussian_nzp(f"q{i + 1}", p.xc[i], p.sigma[i]) for i in range(N_JOINTS)])
         self._f_hat = self.output["f_hat"]
         self._error = np.empty(2 * N_JOINTS)

@@ -132,6 +132,30 @@ def test_compensator_tracks_better_than_computed_torque_under_uncertainty():
     assert np.all(np.sqrt((afc**2).mean(axis=0)) < np.sqrt((fl**2).mean(axis=0)))
 
 
+def test_adaptation_scale_multiplies_each_joints_error_in_the_adaptation_law_only():
+    # eq. (20) with the error in other units: theta' = gamma zeta (S X)^T P B, S = diag(s, s).
+    # With Q = I the closed form P (p12 = 1/(2 kp), p22 = (1 + 2 p12)/(2 kd), per joint) makes
+    # column j of theta' equal gamma zeta s_j (p12 e_j + p22 e'_j): computed here by hand.
+    scale = np.array([180.0 / math.pi, 180.0 / math.pi, 1000.0])
+    rng = np.random.default_rng(3)
+    inputs = rng.normal(scale=0.1, size=15)
+    scaled, plain = ScaraAdaptiveFuzzy(adaptation_scale=scale), ScaraAdaptiveFuzzy()
+    for controller in (scaled, plain):
+        controller.u[:] = inputs
+        controller.evaluate(0.0)
+    np.testing.assert_array_equal(scaled.output["tau"], plain.output["tau"])  # the control law is SI
+    zeta = scaled.basis(inputs[9:12])
+    e = inputs[0:3] - inputs[9:12]   # q_ref - q
+    ed = inputs[3:6] - inputs[12:15]  # qd_ref - qd
+    kp, kd, gamma, h = plain.p.Kp, plain.p.Kd, plain.p.gamma, 1e-3   # defaults 200, 20, 8000
+    p12 = 1 / (2 * kp)
+    p22 = (1 + 2 * p12) / (2 * kd)
+    for controller, s in ((scaled, scale), (plain, np.ones(3))):
+        controller.advance(0.0, h)
+        expected = h * gamma * np.outer(zeta, s * (p12 * e + p22 * ed))
+        np.testing.assert_allclose(controller.theta, expected, rtol=1e-12, atol=1e-15)
+
+
 def test_state_is_theta_and_evaluate_does_not_change_it():
     controller = ScaraAdaptiveFuzzy()
     controller.u[:] = np.linspace(-1.0, 1.0, 15)
@@ -169,6 +193,7 @@ def test_initial_theta_and_fmi_scalar_parameters():
     ({"sigma": (1.0, 0.0, 1.0)}, r"sigma\[2\] = 0 must be > 0"),
     ({"sigma": -1.0}, r"sigma\[1\] = -1 must be > 0"),
     ({"xc": (5.0, 5.0, 0.0)}, r"xc\[3\] = 0 must be > 0"),
+    ({"adaptation_scale": (1.0, -1.0, 1.0)}, r"adaptation_scale\[2\] = -1 must be > 0"),
     ({"Kd": (20.0, 0.0, 20.0)}, r"Kp and Kd must be > 0"),
     ({"Q": np.eye(3)}, r"Q must have shape \(6, 6\)"),
 ])

@@ -86,6 +86,7 @@ class TestSeed004:
         "sim3_fl": ("0.189", "0.335", "7.22"),
         "sim3": ("0.108", "0.189", "4.04"),
         "sim3_gamma8e5": ("0.0036", "0.0066", "0.198"),
+        "sim3_deg": ("0.0055", "0.0098", "0.0139"),
     }
 
     def test_max_errors_are_the_documented_ones(self, seed004):
@@ -95,7 +96,8 @@ class TestSeed004:
 
     def test_the_papers_figures_hold_or_fail_as_documented(self, seed004):
         """sim1 below 1e-3 holds; sim2's joint 2 above 0.03 holds; sim3 below 1e-2 fails on
-        every joint (11x, 19x, 404x); with gamma x 100 it holds for joints 1-2, not joint 3."""
+        every joint (11x, 19x, 404x); with gamma x 100 it holds for joints 1-2, not joint 3;
+        with the adaptation on deg, deg, mm it holds for joints 1-2, joint 3 at 0.0139 mm."""
         verdicts = seed004.comparison().set_index(["case", "signal"])["verdict"].to_dict()
         assert verdicts == {
             ("sim1", "joint 1"): "holds", ("sim1", "joint 2"): "holds", ("sim1", "joint 3"): "holds",
@@ -103,6 +105,7 @@ class TestSeed004:
             ("sim3", "joint 1"): "fails", ("sim3", "joint 2"): "fails", ("sim3", "joint 3"): "fails",
             ("sim3_gamma8e5", "joint 1"): "holds", ("sim3_gamma8e5", "joint 2"): "holds",
             ("sim3_gamma8e5", "joint 3"): "fails",
+            ("sim3_deg", "joint 1"): "holds", ("sim3_deg", "joint 2"): "holds", ("sim3_deg", "joint 3"): "fails",
         }
         for joint, factor in zip(("joint 1", "joint 2", "joint 3"), ("11", "19", "404")):
             printed(metric(seed004, "sim3", joint, "max_abs_error") / 1e-2, factor, f"sim3 {joint} / 1e-2")

@@ -258,7 +258,7 @@ def test_info_of_a_scenario_lists_components_and_cases(capsys):
     assert [line.split() for line in components] == [["ref", "joint_reference_3"], ["ctl", "scara_computed_torque"],
                                                      ["plant", "scara"]]
     cases = [line.split()[0] for line in lines[lines.index("cases:") + 1:]]
-    assert cases == ["sim1", "sim2", "sim3_fl", "sim3", "sim3_gamma8e5"]
+    assert cases == ["sim1", "sim2", "sim3_fl", "sim3", "sim3_gamma8e5", "sim3_deg"]
     code, _, err = run_cli(capsys, "info", "no_such_thing")
     assert code == 2 and "unknown scenario 'no_such_thing'" in err and len(err.strip().splitlines()) == 1
 
