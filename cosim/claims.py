@@ -64,13 +64,20 @@ def _side_text(side: Side) -> str:
 
 @dataclass(frozen=True)
 class Claim:
-    """``lhs op factor * rhs``: an ordering the paper states."""
+    """``lhs op factor * rhs``: an ordering the paper states.
+
+    ``where`` (section, table, figure of the paper), ``reason`` (one line on why it fails,
+    if it does) and ``fidelity`` (an anchor of docs/fidelity.md) are for the report.
+    """
 
     text: str
     lhs: Side
     op: str
     rhs: Side
     factor: float = 1.0
+    where: str | None = None
+    reason: str | None = None
+    fidelity: str | None = None
 
     @property
     def cases(self) -> list[str]:
@@ -84,8 +91,10 @@ class Claim:
         """Plain data (for result files); :meth:`from_dict` reads it back."""
         def side(s: Side) -> Any:
             return float(s) if isinstance(s, (int, float)) else s.as_dict()
-        return {"text": self.text, "lhs": side(self.lhs), "op": self.op, "rhs": side(self.rhs),
+        data = {"text": self.text, "lhs": side(self.lhs), "op": self.op, "rhs": side(self.rhs),
                 "factor": self.factor}
+        data.update({k: getattr(self, k) for k in _NOTES if getattr(self, k) is not None})
+        return data
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "Claim":
@@ -93,7 +102,11 @@ class Claim:
             return float(s) if isinstance(s, (int, float)) else ClaimSide(
                 case=s["case"], metric=s["metric"], signal=s.get("signal", "max"))
         return cls(text=data.get("text", ""), lhs=side(data["lhs"]), op=data["op"], rhs=side(data["rhs"]),
-                   factor=float(data.get("factor", 1.0)))
+                   factor=float(data.get("factor", 1.0)), **{k: data.get(k) for k in _NOTES})
+
+
+#: the report's notes on a claim (or a paper's figure): where the paper states it, why it fails
+_NOTES = ("where", "reason", "fidelity")
 
 
 def evaluate_claims(claims: list[Claim], results: "ResultSet") -> pd.DataFrame:

@@ -23,9 +23,11 @@ one line what is wrong.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
@@ -98,6 +100,7 @@ def _check_set_fields(path: Path, meta: dict[str, Any]) -> None:
         backend: str = ""
         paper: dict[str, schema.PaperTable] = {}
         case_titles: dict[str, str] = {}
+        case_where: dict[str, str] = {}
         reported: list[str] = []
         report_metrics: list[schema.Metric] = []  # type: ignore[valid-type]
         claims: list[schema.ClaimTable] = []
@@ -223,14 +226,32 @@ class Result:
 
 @dataclass(frozen=True)
 class PaperFigure:
-    """A figure a paper reports: a value (``1.4``) or a bound (``"< 1e-3"``, ``"> 0.03"``)."""
+    """A figure a paper reports: a value (``1.4``) or a bound (``"< 1e-3"``, ``"> 0.03"``),
+    optionally as a table ``{value = ..., where = ..., reason = ..., fidelity = ...}`` that
+    says where the paper states it and why ours differs (for the report)."""
 
     text: str
     op: str  # "=", "<", "<=", ">", ">=", "~"
     value: float
+    where: str | None = None
+    reason: str | None = None
+    fidelity: str | None = None
+
+    @property
+    def is_bound(self) -> bool:
+        """Whether the paper states a bound (a verdict holds/fails), not a value."""
+        return self.op in ("<", "<=", ">", ">=")
 
     @classmethod
     def parse(cls, raw: Any) -> "PaperFigure":
+        if isinstance(raw, Mapping):
+            unknown = set(raw) - {"value", "where", "reason", "fidelity"}
+            if "value" not in raw or unknown:
+                raise ValueError(f"paper figure {dict(raw)!r} needs 'value' and at most 'where', 'reason', "
+                                 "'fidelity'")
+            figure = cls.parse(raw["value"])
+            return dataclasses.replace(figure, where=raw.get("where"), reason=raw.get("reason"),
+                                       fidelity=raw.get("fidelity"))
         if isinstance(raw, bool):
             raise ValueError(f"paper figure must be a number or a bound like '< 1e-3', got {raw!r}")
         if isinstance(raw, (int, float)):
@@ -252,7 +273,7 @@ class PaperFigure:
         """``holds``/``fails`` for a bound; for a value, ``ours/paper`` as ``x1.23``."""
         if ours is None or not math.isfinite(ours):
             return "n/a"
-        if self.op in ("<", "<=", ">", ">="):
+        if self.is_bound:
             ok = {"<": ours < self.value, "<=": ours <= self.value,
                   ">": ours > self.value, ">=": ours >= self.value}[self.op]
             return "holds" if ok else "fails"

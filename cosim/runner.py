@@ -28,7 +28,7 @@ from cosim.scenario import Case, Scenario, load_scenario, tracked_signals
 from cosim.storage import ResultWriter, check_target
 from cosim.system import SystemDescription
 
-__all__ = ["run_scenario", "run_case", "prepare_fmus", "versions"]
+__all__ = ["run_scenario", "run_case", "prepare_fmus", "versions", "set_metadata"]
 
 
 def versions() -> dict[str, str]:
@@ -135,11 +135,14 @@ def _saving(out: Path, write: Callable[[], Any], result_set: ResultSet) -> None:
                               "what was there before is unchanged", result=result_set) from None
 
 
-def _set_metadata(scenario: Scenario, order: list[str], backend: str) -> dict[str, Any]:
+def set_metadata(scenario: Scenario, order: list[str], backend: str) -> dict[str, Any]:
+    """The metadata of the ResultSet of ``scenario``'s cases ``order`` (what ``resultset.json``
+    holds besides the cases): titles, the paper's figures and claims, tracking."""
     return {
         "title": scenario.title, "source": scenario.source, "description": scenario.description,
         "paper": {n: dict(scenario.cases[n].paper) for n in order},
         "case_titles": {n: scenario.cases[n].title for n in order},
+        "case_where": {n: scenario.cases[n].where for n in order if scenario.cases[n].where},
         "reported": [n for n in order if scenario.cases[n].report],
         "report_metrics": list(scenario.report_metrics),
         "claims": [c.as_dict() for c in scenario.claims], "backend": backend,
@@ -213,7 +216,7 @@ def run_scenario(scenario: Scenario | str | Path, cases: list[str] | None = None
     package_versions = versions()
     results: dict[str, Result] = {}
     result_set = ResultSet(scenario=scenario.name, results=results,
-                           metadata=_set_metadata(scenario, order, backend))
+                           metadata=set_metadata(scenario, order, backend))
     if out is not None:
         check_target(Path(out))
     writer = ResultWriter(out) if out is not None else None

@@ -216,6 +216,7 @@ class Case:
     system: SystemDescription
     data: Mapping[str, Any]
     paper: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    where: str | None = None
     carry_from: str | None = None
     carry: Mapping[str, str] = field(default_factory=dict)
     report: bool = True
@@ -497,12 +498,14 @@ def _build(path: Path, data: dict[str, Any], table: schema.ScenarioFile, overrid
                 problems.append(f"{label}.paper: no tracked signal {signal!r}; signals: {', '.join(labels) or 'none'}")
             for metric, raw in figures.items():
                 try:
-                    PaperFigure.parse(raw)
+                    PaperFigure.parse(raw.model_dump(exclude_none=True) if isinstance(raw, schema.FigureTable) else raw)
                 except ValueError as error:
                     problems.append(f"{label}.paper.{signal}.{metric}: {error}")
         cases[name] = Case(name=name, title=case_table.title or name, description=case_table.description or "",
                            system=systems[name], data=merged[name],
-                           paper={s: dict(f) for s, f in case_table.paper.items()},
+                           paper={s: {m: v.model_dump(exclude_none=True) if isinstance(v, schema.FigureTable) else v
+                                      for m, v in f.items()} for s, f in case_table.paper.items()},
+                           where=case_table.where,
                            carry_from=case_table.carry_from, carry=dict(case_table.carry),
                            report=case_table.report)
     problems.extend(_carry_problems(cases, where, all_tables))
@@ -525,7 +528,8 @@ def _build(path: Path, data: dict[str, Any], table: schema.ScenarioFile, overrid
         if not any(isinstance(s, ClaimSide) for s in sides):
             problems.append(f"{where}: claims[{i}]: compares two numbers; one side must be a case's metric")
         claims.append(Claim(text=claim_table.text, lhs=sides[0], op=claim_table.op, rhs=sides[1],
-                            factor=claim_table.factor))
+                            factor=claim_table.factor, where=claim_table.where, reason=claim_table.reason,
+                            fidelity=claim_table.fidelity))
     if problems:
         raise ConfigurationError.from_problems(list(dict.fromkeys(problems)))
     return Scenario(name=path.stem, path=path, title=table.title or path.stem, source=table.source,

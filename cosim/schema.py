@@ -24,7 +24,7 @@ from cosim.metrics import METRIC_COLUMNS
 
 __all__ = [
     "ScenarioFile", "SystemTable", "CaseTable", "ComponentTable", "ExperimentTable", "TrackingTable",
-    "ClaimTable", "ClaimSideTable", "ReportTable", "ConnectionTarget", "parse", "ALGORITHMS", "CLAIM_OPS", "INTERFACES", "SOLVERS",
+    "ClaimTable", "ClaimSideTable", "FigureTable", "ReportTable", "ConnectionTarget", "parse", "ALGORITHMS", "CLAIM_OPS", "INTERFACES", "SOLVERS",
 ]
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -127,19 +127,36 @@ ClaimSide = Annotated[
     Union[Annotated[ClaimSideTable, Tag("metric")], Annotated[float, Tag("number")]],
     Discriminator(_side_kind),
 ]
-#: a paper's figure: a number, or a bound such as ``"< 1e-3"`` (parsed by PaperFigure)
-Figure = Union[float, str]
+class FigureTable(_Table):
+    """A paper's figure with its source: ``{ value = "< 1e-2", where = "fig. 6", reason = "...",
+    fidelity = "#anchor" }`` (``reason``: one line on why ours differs, shown where it fails;
+    ``fidelity``: the section of docs/fidelity.md that explains it)."""
+
+    value: Union[float, str]
+    where: str | None = None
+    reason: str | None = None
+    fidelity: str | None = None
+
+
+#: a paper's figure: a number, a bound such as ``"< 1e-3"`` (parsed by PaperFigure), or either
+#: with its source (FigureTable)
+Figure = Union[float, str, FigureTable]
 PaperTable = dict[str, dict[Metric, Figure]]
 
 
 class ClaimTable(_Table):
-    """``[[claims]]``: ``lhs op factor * rhs``, an ordering a paper states."""
+    """``[[claims]]``: ``lhs op factor * rhs``, an ordering a paper states; ``where`` (section,
+    table, figure), ``reason`` (one line, shown where it fails) and ``fidelity`` (an anchor of
+    docs/fidelity.md) are for the report."""
 
     text: str = ""
     lhs: ClaimSide
     op: ClaimOp
     rhs: ClaimSide
     factor: float = 1.0
+    where: str | None = None
+    reason: str | None = None
+    fidelity: str | None = None
 
 
 class CaseTable(_Table):
@@ -147,6 +164,7 @@ class CaseTable(_Table):
 
     title: str | None = None
     description: str | None = None
+    where: str | None = None  # where the paper reports this case (section, table, figure)
     paper: PaperTable = Field(default_factory=dict)
     carry_from: str | None = None
     carry: dict[str, str] = Field(default_factory=dict)
