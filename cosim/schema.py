@@ -138,9 +138,19 @@ class FigureTable(_Table):
     fidelity: str | None = None
 
 
+def _figure_kind(value: Any) -> str:
+    if isinstance(value, (dict, FigureTable)):
+        return "figure table"
+    return "figure number" if isinstance(value, (int, float)) and not isinstance(value, bool) else "figure text"
+
+
 #: a paper's figure: a number, a bound such as ``"< 1e-3"`` (parsed by PaperFigure), or either
 #: with its source (FigureTable)
-Figure = Union[float, str, FigureTable]
+Figure = Annotated[
+    Union[Annotated[float, Tag("figure number")], Annotated[str, Tag("figure text")],
+          Annotated[FigureTable, Tag("figure table")]],
+    Discriminator(_figure_kind),
+]
 PaperTable = dict[str, dict[Metric, Figure]]
 
 
@@ -243,7 +253,8 @@ def _table_at(root: type[BaseModel], loc: tuple[Any, ...]) -> type[BaseModel] | 
 
 
 def _message(root: type[BaseModel], error: dict[str, Any]) -> tuple[str, str]:
-    loc = tuple(p for p in error["loc"] if p not in ("metric", "number", "str", "float", "[key]"))
+    tags = ("metric", "number", "str", "float", "[key]", "figure number", "figure text", "figure table")
+    loc = tuple(p for p in error["loc"] if p not in tags)
     kind = error["type"]
     if kind == "extra_forbidden":
         table = _table_at(root, loc[:-1])
