@@ -175,6 +175,37 @@ def _show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _reproduce(args: argparse.Namespace) -> int:
+    from cosim.reporting.reproduce import reproduce
+
+    progress = not args.quiet
+
+    def saved(results: object, directory: Path) -> None:
+        if progress:
+            print(f"saved {results.scenario} ({results.status}): {directory}", file=sys.stderr, flush=True)
+
+    done = reproduce(args.scenarios or None, out=Path(args.out), workers=args.workers, stop_time=args.stop_time,
+                     backend=args.backend, fmu_dir=Path(args.fmu_dir) if args.fmu_dir else None,
+                     progress=progress, on_scenario=saved)
+    cases = sum(len(r) for r in done.results.values())
+    print(f"{len(done.results)} scenario(s), {cases} case(s) in {done.wall_time:.1f} s on {done.workers} "
+          f"worker(s); results in {done.out}")
+    if done.report is not None:
+        print(f"report: {done.report}")
+    failed = [o for o in done.outcomes if o.status != "completed"]
+    for outcome in failed:
+        print(f"robocosim: error: {outcome.key}: {outcome.error}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from cosim.reporting.html import build_report
+
+    path = build_report(args.paths, Path(args.output))
+    print(f"report: {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="robocosim",
@@ -239,6 +270,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ssv", action="store_true", help="parameter values in .ssv files instead of inline")
     p.add_argument("-o", "--out", required=True, help="the .ssp file to write")
     p.set_defaults(func=_export_ssp)
+
+    p = sub.add_parser("reproduce", help="run every paper scenario (cases in parallel) and write one HTML report")
+    p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                   help="scenario names or files (default: every seed* scenario)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: the usable cores; 0: in this process)")
+    p.add_argument("--out", default="results",
+                   help="directory for <scenario>/ results, report.html, reproduce.json (default: results)")
+    p.add_argument("--stop-time", type=float, help="stop every case at T s (a short check, not the papers' runs)")
+    p.add_argument("--backend", choices=("fmu", "native"), default="fmu",
+                   help="run the FMUs (default) or the same models natively")
+    p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_reproduce)
+
+    p = sub.add_parser("report", help="write the HTML report of saved results")
+    p.add_argument("paths", nargs="+", metavar="RESULT_DIR",
+                   help="result-set directories, or a directory of them (e.g. reproduce's --out)")
+    p.add_argument("-o", "--output", default="report.html", help="the HTML file to write (default: report.html)")
+    p.set_defaults(func=_report)
 
     p = sub.add_parser("show", help="print (and plot) a saved result")
     p.add_argument("path")

@@ -8,20 +8,25 @@ The public API for scripts::
     same = robocosim.load_result("results/seed004_scara")
     robocosim.build_fmus(directory="fmus")             # FMUs for other tools
     robocosim.export_ssp("seed004_scara", "sim1", out="sim1.ssp")   # a whole system for other engines
+    robocosim.reproduce(workers=2)                     # every paper scenario, results/report.html
+    robocosim.report(["results"], "report.html")       # the report of results already on disk
 """
 from cosim.errors import ConfigurationError, RobocosimError, ScenarioError, SimulationError
 from cosim.export import build_fmus, default_fmu_dir
 from cosim.results import Result, ResultSet, load_result
 from cosim.runner import run_scenario
 from cosim.scenario import load_scenario, scenario_names
+from cosim.reporting.html import build_report
+from cosim.reporting.reproduce import Reproduction, reproduce
 from cosim.ssp import export_scenario_ssp, read_ssp
 
 run = run_scenario
 export_ssp = export_scenario_ssp
+report = build_report
 
 __all__ = [
     "run", "run_scenario", "load_result", "load_scenario", "scenario_names", "build_fmus", "export_ssp",
-    "read_ssp",
+    "read_ssp", "reproduce", "report", "Reproduction",
     "default_fmu_dir", "Result", "ResultSet", "RobocosimError", "ConfigurationError",
     "ScenarioError", "SimulationError",
 ]
