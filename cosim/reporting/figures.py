@@ -108,15 +108,18 @@ def step_figure(results: ResultSet, cases: Sequence[str], labels: dict[str, str]
         return None
     n_signals = max(len(s) for _, s in drawn)
     fig, axes = _axes(n_signals, 2.5)
+    settled: dict[int, list[tuple[np.ndarray, np.ndarray, str]]] = {}
     for index, (case, signals) in enumerate(drawn):
         colour = COLOURS[index % len(COLOURS)]
-        for ax, signal in zip(axes, signals):
+        for panel, (ax, signal) in enumerate(zip(axes, signals)):
             start, final = float(signal.signal[0]), float(signal.reference[-1])
             size = final - start
             if size == 0:
                 continue
             progress = 100.0 * (signal.signal - start) / size
             ax.plot(signal.time, progress, color=colour, lw=1.0, label=labels.get(case, case))
+            late = signal.time >= signal.time[0] + INSET_FROM * (signal.time[-1] - signal.time[0])
+            settled.setdefault(panel, []).append((signal.time[late], progress[late], colour))
             overshoot = _figure_for(signal.label, results, case, "overshoot_pct")
             if overshoot is not None:
                 ax.axhline(100.0 + overshoot.value, color=colour, lw=0.8, ls="--",
@@ -133,15 +136,46 @@ def step_figure(results: ResultSet, cases: Sequence[str], labels: dict[str, str]
                 for level in (100.0 - band, 100.0 + band):
                     ax.axhline(level, color=colour, lw=0.8, ls=":",
                                label=f"paper: steady-state error {steady.text} {signal.unit} (±{band:.2g} % of the step)")
-    for ax, signal in zip(axes, drawn[0][1]):
+    for panel, (ax, signal) in enumerate(zip(axes, drawn[0][1])):
         ax.set_title(signal.label, fontsize=9)
         ax.set_xlabel("time [s]", fontsize=8)
         ax.set_ylabel("% of the step", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(True, lw=0.3, alpha=0.6)
         ax.axhline(100.0, color="0.4", lw=0.5)
+        _zoom_on_the_final_value(ax, settled.get(panel, []))
     _legend(fig, axes)
     return _png(fig)
+
+
+#: the inset of a step response shows the run from this fraction of its length on
+INSET_FROM = 0.15
+#: ... when every response stays within this many % of the setpoint there (else no inset)
+INSET_RANGE = 12.0
+
+
+def _zoom_on_the_final_value(ax: Any, lines: list[tuple[np.ndarray, np.ndarray, str]]) -> None:
+    """An inset around 100 % for settled responses: overshoots of a few % and steady-state
+    errors are invisible on the 0-100 % scale. The paper's levels are repeated in it."""
+    if not lines or any(len(p) == 0 or np.max(np.abs(p - 100.0)) > INSET_RANGE for _, p, _ in lines):
+        return
+    low = min(float(np.min(p)) for _, p, _ in lines)
+    high = max(float(np.max(p)) for _, p, _ in lines)
+    levels = [line.get_ydata()[0] for line in ax.get_lines() if line.get_linestyle() in ("--", ":")
+              and len(set(line.get_ydata())) == 1]
+    near = [y for y in levels if abs(y - 100.0) <= INSET_RANGE]
+    low, high = min([low, 99.0, *near]), max([high, 101.0, *near])
+    pad = 0.1 * (high - low)
+    inset = ax.inset_axes([0.42, 0.1, 0.55, 0.5])
+    for time, progress, colour in lines:
+        inset.plot(time, progress, color=colour, lw=0.9)
+    for line in ax.get_lines():
+        if line.get_linestyle() in ("--", ":") and len(set(line.get_ydata())) == 1:
+            inset.axhline(line.get_ydata()[0], color=line.get_color(), lw=0.8, ls=line.get_linestyle())
+    inset.axhline(100.0, color="0.4", lw=0.5)
+    inset.set_ylim(low - pad, high + pad)
+    inset.tick_params(labelsize=6)
+    inset.set_facecolor("#fbfbfb")
 
 
 def _png(fig: Any) -> str:
