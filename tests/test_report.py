@@ -14,6 +14,7 @@ import tomllib
 from pathlib import Path
 
 import lxml.html
+import numpy
 import pytest
 
 from cosim.cli import main
@@ -132,8 +133,6 @@ def test_report_is_one_self_contained_page(short_run):
     assert len(environment) == cases
     versions = dict(tuple(tr.xpath("./td/text()")) for tr in
                     document.xpath('//h3[text()="Versions"]/following-sibling::table[1]//tbody/tr'))
-    import numpy
-
     assert versions["numpy"] == numpy.__version__
 
 
@@ -293,3 +292,62 @@ def test_full_reproduce_has_the_verdicts_the_papers_tests_assert(tmp_path_factor
             rows = comparison[(comparison["case"] == case) & (comparison["signal"] == signal)]
             expected = sorted(v if v in ("holds", "fails", "n/a") else "value" for v in rows["verdict"])
             assert verdicts == expected, (name, case, signal)
+
+
+# -- what the page says about a figure ------------------------------------------------------------
+
+def test_figure_rows_give_a_signal_unit_only_to_metrics_in_that_unit(short_run):
+    _, out = short_run
+    document = lxml.html.parse(str(out / "report.html")).getroot()
+    rows = document.xpath('//table[@id="claims"]//tr[@data-kind="figure"]')
+    texts = {}
+    for row in rows:
+        texts.setdefault(row.get("data-metric"), row.xpath('string(.//span[@class="t"])'))
+    assert texts["overshoot_pct"].endswith("overshoot [%]")  # not "overshoot [%] [mm]"
+    assert texts["rise_time_s"].endswith("rise time [s]")
+    assert texts["max_abs_error"].endswith("max |e| [deg]")
+    assert texts["steady_state_error"].endswith("steady-state error [mm]")
+
+
+def test_identical_traces_say_so_in_the_legend():
+    from cosim.metrics import TrackedSignal
+    from cosim.reporting.figures import _same_as_earlier
+
+    t = [0.0, 1.0, 2.0]
+    one = [TrackedSignal("joint 1", "deg", numpy.array(t), numpy.array([0.0, 1.0, 0.5]), numpy.zeros(3))]
+    other = [TrackedSignal("joint 1", "deg", numpy.array(t), numpy.array([0.0, 1.0, 0.4]), numpy.zeros(3))]
+    same = [TrackedSignal("joint 1", "deg", numpy.array(t), numpy.array([0.0, 1.0, 0.5]), numpy.zeros(3))]
+    labels = _same_as_earlier([("run1", one), ("run3", other), ("run5", same)], {})
+    assert labels == {"run1": "run1", "run3": "run3", "run5": "run5 (the same traces as run1)"}
+
+
+def test_the_inset_repeats_the_papers_levels_not_the_rise_time_marker(short_run):
+    """The rise-time marker is a horizontal segment at 90 %, not a level: the inset must not
+    draw it across (it did, and stretched the inset's scale down to 90 %)."""
+    from cosim.reporting import figures
+
+    _, out = short_run
+    results = load_result(out / "seed001_continuum")
+    for case in ("bsc_noise", "fbsc_noise"):  # a settled first-order step in the 0.05 s of the short run
+        series = results[case].timeseries
+        time = series.index.to_numpy()
+        for i in range(1, 7):
+            start, final = series[f"plant.q[{i}]"].iloc[0], series[f"ref.q_ref[{i}]"].iloc[-1]
+            series[f"plant.q[{i}]"] = start + (final - start) * (1 - numpy.exp(-(time - time[0]) / 0.002))
+    insets = []
+    original = figures._zoom_on_the_final_value
+
+    def keep(ax, lines):
+        original(ax, lines)
+        insets.extend(ax.child_axes)
+
+    figures._zoom_on_the_final_value = keep
+    try:
+        assert figures.step_figure(results, ["bsc_noise", "fbsc_noise"], {}) is not None
+    finally:
+        figures._zoom_on_the_final_value = original
+    assert len(insets) == 6  # one per coordinate
+    for inset in insets:
+        levels = sorted({round(float(line.get_ydata()[0]), 6) for line in inset.get_lines()
+                         if line.get_linestyle() in ("--", ":")})
+        assert levels == [101.6, 103.0]  # the paper's overshoots of FBSC (1.6 %) and BSC (3 %)

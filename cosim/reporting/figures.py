@@ -18,6 +18,8 @@ __all__ = ["case_signals", "error_figure", "step_figure", "png_data_uri"]
 COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 #: signals per row of a figure's panels
 PANELS_PER_ROW = 3
+#: the ``gid`` of a line that is a level the paper states (repeated in a step response's inset)
+PAPER_LEVEL = "paper-level"
 
 
 def case_signals(results: ResultSet, case: str) -> list[TrackedSignal]:
@@ -60,8 +62,27 @@ def _legend(fig: Any, axes: Sequence[Any]) -> None:
             if label not in labels and not label.startswith("_"):
                 handles.append(handle)
                 labels.append(label)
+    # our cases first, then the paper's levels
+    order = sorted(range(len(labels)), key=lambda i: labels[i].startswith("paper:"))
+    handles, labels = [handles[i] for i in order], [labels[i] for i in order]
     if handles:
         fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 3), fontsize=8, frameon=False)
+
+
+def _same_as_earlier(drawn: list[tuple[str, list[TrackedSignal]]], labels: dict[str, str]) -> dict[str, str]:
+    """Legend labels, a case whose every trace equals an earlier case's saying so (the later
+    line hides the earlier one exactly: seed 003's learning runs that stopped changing)."""
+    out = {}
+    for index, (case, signals) in enumerate(drawn):
+        label = labels.get(case, case)
+        for earlier, earlier_signals in drawn[:index]:
+            if len(earlier_signals) == len(signals) and all(
+                    np.array_equal(a.time, b.time) and np.array_equal(a.signal, b.signal)
+                    for a, b in zip(signals, earlier_signals)):
+                label += f" (the same traces as {labels.get(earlier, earlier)})"
+                break
+        out[case] = label
+    return out
 
 
 def error_figure(results: ResultSet, cases: Sequence[str], labels: dict[str, str]) -> str | None:
@@ -73,6 +94,7 @@ def error_figure(results: ResultSet, cases: Sequence[str], labels: dict[str, str
     drawn = [(case, signals) for case, signals in drawn if signals]
     if not drawn:
         return None
+    labels = _same_as_earlier(drawn, labels)
     n_signals = max(len(s) for _, s in drawn)
     fig, axes = _axes(n_signals, 2.6)
     bounds: set[tuple[int, float]] = set()
@@ -106,6 +128,7 @@ def step_figure(results: ResultSet, cases: Sequence[str], labels: dict[str, str]
     drawn = [(case, signals) for case, signals in drawn if signals]
     if not drawn:
         return None
+    labels = _same_as_earlier(drawn, labels)
     n_signals = max(len(s) for _, s in drawn)
     fig, axes = _axes(n_signals, 2.5)
     settled: dict[int, list[tuple[np.ndarray, np.ndarray, str]]] = {}
@@ -122,7 +145,7 @@ def step_figure(results: ResultSet, cases: Sequence[str], labels: dict[str, str]
             settled.setdefault(panel, []).append((signal.time[late], progress[late], colour))
             overshoot = _figure_for(signal.label, results, case, "overshoot_pct")
             if overshoot is not None:
-                ax.axhline(100.0 + overshoot.value, color=colour, lw=0.8, ls="--",
+                ax.axhline(100.0 + overshoot.value, color=colour, lw=0.8, ls="--", gid=PAPER_LEVEL,
                            label=f"paper: overshoot {overshoot.text} %")
             rise = _figure_for(signal.label, results, case, "rise_time_s")
             crossed = np.flatnonzero(progress >= 100.0 * RISE_LIMITS[0])
@@ -134,7 +157,7 @@ def step_figure(results: ResultSet, cases: Sequence[str], labels: dict[str, str]
             if steady is not None:
                 band = 100.0 * steady.value / abs(size)
                 for level in (100.0 - band, 100.0 + band):
-                    ax.axhline(level, color=colour, lw=0.8, ls=":",
+                    ax.axhline(level, color=colour, lw=0.8, ls=":", gid=PAPER_LEVEL,
                                label=f"paper: steady-state error {steady.text} {signal.unit} (±{band:.2g} % of the step)")
     for panel, (ax, signal) in enumerate(zip(axes, drawn[0][1])):
         ax.set_title(signal.label, fontsize=9)
@@ -161,17 +184,17 @@ def _zoom_on_the_final_value(ax: Any, lines: list[tuple[np.ndarray, np.ndarray, 
         return
     low = min(float(np.min(p)) for _, p, _ in lines)
     high = max(float(np.max(p)) for _, p, _ in lines)
-    levels = [line.get_ydata()[0] for line in ax.get_lines() if line.get_linestyle() in ("--", ":")
-              and len(set(line.get_ydata())) == 1]
+    paper_levels = [line for line in ax.get_lines() if line.get_gid() == PAPER_LEVEL]
+    levels = [line.get_ydata()[0] for line in paper_levels]
     near = [y for y in levels if abs(y - 100.0) <= INSET_RANGE]
     low, high = min([low, 99.0, *near]), max([high, 101.0, *near])
     pad = 0.1 * (high - low)
-    inset = ax.inset_axes([0.42, 0.1, 0.55, 0.5])
+    # above the main axis' tick labels, below its 100 % line (at about 0.95 of its height)
+    inset = ax.inset_axes([0.42, 0.2, 0.55, 0.45])
     for time, progress, colour in lines:
         inset.plot(time, progress, color=colour, lw=0.9)
-    for line in ax.get_lines():
-        if line.get_linestyle() in ("--", ":") and len(set(line.get_ydata())) == 1:
-            inset.axhline(line.get_ydata()[0], color=line.get_color(), lw=0.8, ls=line.get_linestyle())
+    for line in paper_levels:
+        inset.axhline(line.get_ydata()[0], color=line.get_color(), lw=0.8, ls=line.get_linestyle())
     inset.axhline(100.0, color="0.4", lw=0.5)
     inset.set_ylim(low - pad, high + pad)
     inset.tick_params(labelsize=6)

@@ -41,8 +41,18 @@ def fidelity_doc() -> Path:
     return FIDELITY_DOC
 
 
-VERDICT_TEXT = {"holds": "holds", "fails": "fails", "value": "not stated in the paper", "n/a": "n/a",
+VERDICT_TEXT = {"holds": "holds", "fails": "fails", "value": "no bound stated", "n/a": "n/a",
                 "not run": "not run"}
+
+#: the report's names of the metrics (the terminal's short names where they are clear enough)
+METRIC_NAMES = {**SHORT, "rise_time_s": "rise time [s]", "settling_time_s": "settling time [s]",
+                "steady_state_error": "steady-state error", "steady_state_std": "fluctuation (std of e, last 5 %)",
+                "rms_error": "RMS error", "mean_error": "m (mean e)", "mean_abs_error": "|m| (mean |e|)"}
+#: the thesis' column heads (seed 003, tables 5-1 ... 5-5)
+THESIS_NAMES = {"mean_error": "m", "mean_abs_error": "|m|", "rms_error": "σ (RMS)", "max_abs_error": "max |e|"}
+#: metrics in the unit of their signal (the others carry their own: %, s, the control's unit)
+IN_SIGNAL_UNITS = frozenset({"steady_state_error", "steady_state_std", "rms_error", "max_abs_error",
+                             "mean_error", "mean_abs_error"})
 
 
 def number(value: Any) -> str:
@@ -141,11 +151,11 @@ def figure_rows(results: ResultSet, paper: str) -> list[Row]:
                         verdict = figure.verdict(ours)
                     ratio = ""
                     if verdict not in ("holds", "fails", "n/a", "not run"):
-                        ratio, verdict = verdict, "value"
-                    name = SHORT.get(metric, metric)
+                        ratio, verdict = verdict.removeprefix("x"), "value"  # PaperFigure.verdict: "x1.23"
+                    name = METRIC_NAMES.get(metric, metric)
                     rows.append(Row(
                         paper=paper, scenario=results.scenario, kind="figure", where=_where(results, case, figure.where),
-                        text=f"{case}: {signal}, {name}" + (f" [{unit}]" if unit else ""),
+                        text=f"{case}: {signal}, {name}" + (f" [{unit}]" if unit and metric in IN_SIGNAL_UNITS else ""),
                         detail=titles.get(case, case), paper_value=figure.text, ours=number(ours), verdict=verdict,
                         ratio=ratio, reason=figure.reason, fidelity=figure.fidelity, case=case, signal=signal,
                         metric=metric))
@@ -196,11 +206,12 @@ def table_context(results: ResultSet, spec: TableSpec) -> dict[str, Any]:
     out: dict[str, Any] = {"kind": spec.kind, "caption": spec.caption, "signals": labels, "units": units,
                            "metric_names": {m: SHORT.get(m, m) for m in metrics}, "metrics": metrics}
     if spec.kind == "by_signal":
-        out["grids"] = [{"metric": m, "name": SHORT.get(m, m),
+        out["grids"] = [{"metric": m, "name": METRIC_NAMES.get(m, m),
                          "rows": [{"case": c, "title": titles.get(c, c),
                                    "cells": [_cell(results, c, s, m) for s in labels]} for c in cases]}
                         for m in metrics]
     else:
+        out["metric_names"] = {**out["metric_names"], **THESIS_NAMES}
         out["blocks"] = [{"case": c, "title": titles.get(c, c),
                           "rows": [{"signal": s, "unit": units.get(s, ""),
                                     "cells": [_cell(results, c, s, m) for m in metrics]} for s in labels]}
