@@ -24,7 +24,7 @@ from cosim.metrics import METRIC_COLUMNS
 
 __all__ = [
     "ScenarioFile", "SystemTable", "CaseTable", "ComponentTable", "ExperimentTable", "TrackingTable",
-    "ClaimTable", "ClaimSideTable", "ReportTable", "ConnectionTarget", "parse", "ALGORITHMS", "CLAIM_OPS", "INTERFACES", "SOLVERS",
+    "ClaimTable", "ClaimSideTable", "FigureTable", "ReportTable", "ConnectionTarget", "parse", "ALGORITHMS", "CLAIM_OPS", "INTERFACES", "SOLVERS",
 ]
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -127,19 +127,46 @@ ClaimSide = Annotated[
     Union[Annotated[ClaimSideTable, Tag("metric")], Annotated[float, Tag("number")]],
     Discriminator(_side_kind),
 ]
-#: a paper's figure: a number, or a bound such as ``"< 1e-3"`` (parsed by PaperFigure)
-Figure = Union[float, str]
+class FigureTable(_Table):
+    """A paper's figure with its source: ``{ value = "< 1e-2", where = "fig. 6", reason = "...",
+    fidelity = "#anchor" }`` (``reason``: one line on why ours differs, shown where it fails;
+    ``fidelity``: the section of docs/fidelity.md that explains it)."""
+
+    value: Union[float, str]
+    where: str | None = None
+    reason: str | None = None
+    fidelity: str | None = None
+
+
+def _figure_kind(value: Any) -> str:
+    if isinstance(value, (dict, FigureTable)):
+        return "figure table"
+    return "figure number" if isinstance(value, (int, float)) and not isinstance(value, bool) else "figure text"
+
+
+#: a paper's figure: a number, a bound such as ``"< 1e-3"`` (parsed by PaperFigure), or either
+#: with its source (FigureTable)
+Figure = Annotated[
+    Union[Annotated[float, Tag("figure number")], Annotated[str, Tag("figure text")],
+          Annotated[FigureTable, Tag("figure table")]],
+    Discriminator(_figure_kind),
+]
 PaperTable = dict[str, dict[Metric, Figure]]
 
 
 class ClaimTable(_Table):
-    """``[[claims]]``: ``lhs op factor * rhs``, an ordering a paper states."""
+    """``[[claims]]``: ``lhs op factor * rhs``, an ordering a paper states; ``where`` (section,
+    table, figure), ``reason`` (one line, shown where it fails) and ``fidelity`` (an anchor of
+    docs/fidelity.md) are for the report."""
 
     text: str = ""
     lhs: ClaimSide
     op: ClaimOp
     rhs: ClaimSide
     factor: float = 1.0
+    where: str | None = None
+    reason: str | None = None
+    fidelity: str | None = None
 
 
 class CaseTable(_Table):
@@ -147,6 +174,7 @@ class CaseTable(_Table):
 
     title: str | None = None
     description: str | None = None
+    where: str | None = None  # where the paper reports this case (section, table, figure)
     paper: PaperTable = Field(default_factory=dict)
     carry_from: str | None = None
     carry: dict[str, str] = Field(default_factory=dict)
@@ -225,7 +253,8 @@ def _table_at(root: type[BaseModel], loc: tuple[Any, ...]) -> type[BaseModel] | 
 
 
 def _message(root: type[BaseModel], error: dict[str, Any]) -> tuple[str, str]:
-    loc = tuple(p for p in error["loc"] if p not in ("metric", "number", "str", "float", "[key]"))
+    tags = ("metric", "number", "str", "float", "[key]", "figure number", "figure text", "figure table")
+    loc = tuple(p for p in error["loc"] if p not in tags)
     kind = error["type"]
     if kind == "extra_forbidden":
         table = _table_at(root, loc[:-1])
