@@ -151,6 +151,47 @@ def _warn(results: object) -> None:
         print(f"robocosim: warning: {warning}", file=sys.stderr)
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    import shlex
+
+    from cosim.scenario import scenario_path
+    from cosim.storage import check_target
+    from cosim.sweep import signal_values, sweep
+
+    name = scenario_path(args.scenario).stem
+    out = Path(args.out) if args.out else Path("results") / f"{name}.{args.name or 'sweep'}"
+    check_target(out)  # before loading: a bad --out costs nothing
+    command = shlex.join(["robocosim", *args.argv]) if args.argv is not None else ""
+    frame = sweep(args.scenario, args.name, cases=args.case, grid=args.grid, random=args.random,
+                  samples=args.samples, seed=args.seed, assignments=args.set, stop_time=args.stop_time,
+                  step=args.step, backend=args.backend, fmu_dir=args.fmu_dir, workers=args.workers,
+                  scheduler=args.scheduler, out=out, keep_timeseries=args.keep_timeseries, resume=args.resume,
+                  plot=args.plot, progress=not args.quiet, command=command)
+    info = frame.attrs["sweep"]
+    counts = {s: int((frame["status"] == s).sum()) for s in ("completed", "failed", "interrupted")}
+    seed = f", seed {info['seed']}" if info.get("seed") is not None else ""
+    print(f"{info['scenario']} / {info['name']}: {len(frame)} runs, {counts['completed']} completed, "
+          f"{counts['failed']} failed{seed}")
+    metric, signal = info["metric"], info["signal"]
+    done = frame[frame["status"] == "completed"]
+    if len(done) and info["labels"]:
+        values = signal_values(done, metric, signal, info["labels"])
+        print(f"{metric} ({signal} over signals):" if signal in ("max", "mean") else f"{metric} ({signal}):")
+        for case, group in values.groupby(done["case"], sort=False):
+            print(f"  {case:<16} median {group.median():.4g}   min {group.min():.4g}   max {group.max():.4g}"
+                  f"   ({len(group)} runs)")
+    failed = frame[frame["status"] == "failed"]
+    for _, row in failed.head(10).iterrows():
+        values = " ".join(f"{t}={row[t]}" for t in info["targets"])
+        print(f"  failed: {row['case']} {values}: {row['error']}", file=sys.stderr)
+    if len(failed) > 10:
+        print(f"  ... and {len(failed) - 10} more failed runs (status column of the table)", file=sys.stderr)
+    if args.plot:
+        print(f"plot: {out / 'sweep.png'}")
+    print(f"table: {out / 'sweep.parquet'}  (robocosim.load_sweep({str(out)!r}))")
+    return 0
+
+
 def _export_ssp(args: argparse.Namespace) -> int:
     from cosim.ssp import export_scenario_ssp
 
@@ -227,6 +268,36 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_run)
 
+    p = sub.add_parser("sweep", help="run variants of a scenario's cases (grids, Monte Carlo) on Dask workers; "
+                                     "one table row per run")
+    p.add_argument("scenario", help="scenario name or .toml file")
+    p.add_argument("name", nargs="?", help="a study of the scenario ([sweeps.NAME] table); the options add to it")
+    p.add_argument("--case", action="append", help="run this case (repeatable; default: the study's, else all)")
+    p.add_argument("--grid", action="append", default=[], metavar="INST.PARAM=V1,V2,...",
+                   help="values of a parameter (repeatable; grids combine as a product): plant.fv=0,0.2,0.4, "
+                        "plant.fv[2]=..., ctl.model_scale=linspace(0.7,1,7), dist.power_scale=0.5,1,2")
+    p.add_argument("--random", action="append", default=[], metavar="INST.PARAM~DIST",
+                   help="a parameter drawn --samples times (repeatable): plant.m2~uniform(5,20), "
+                        "~normal(mu,sigma), dist.seed~integers(0,100000)")
+    p.add_argument("--samples", type=int, help="random samples per grid point and case")
+    p.add_argument("--seed", type=int, help="seed of the random draws (default: drawn, recorded in sweep.json)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, help="local worker processes (default: one per core; 0: no Dask)")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://host:8786)")
+    p.add_argument("--set", action="append", default=[], metavar="INST.PARAM=VALUE",
+                   help="override a parameter in every run (repeatable)")
+    p.add_argument("--stop-time", type=float, help="stop time T (s) of every run")
+    p.add_argument("--step", type=float, help="communication step H (s) of every run")
+    p.add_argument("--backend", choices=("fmu", "native"), default="fmu",
+                   help="run the FMUs (default) or the same models natively")
+    p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
+    p.add_argument("--out", help="result directory (default: results/<scenario>.<study or 'sweep'>)")
+    p.add_argument("--keep-timeseries", action="store_true", help="keep each run's time series (out/runs/KEY)")
+    p.add_argument("--resume", action="store_true", help="run only the runs --out does not hold as completed")
+    p.add_argument("--plot", action="store_true", help="also write sweep.png")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_sweep)
+
     p = sub.add_parser("export-ssp", help="write one case of a scenario as an SSP 1.0 archive for other engines")
     p.add_argument("scenario", help="scenario name or .toml file")
     p.add_argument("--case", help="the case to export (needed when the scenario has several)")
@@ -264,6 +335,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``robocosim`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     try:
         return args.func(args)
     except RunInterrupted as error:

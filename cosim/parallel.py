@@ -14,28 +14,52 @@ What runs where:
 * a worker loads each scenario once (:func:`_worker_scenario`), keeps its extracted FMUs
   between runs (:class:`cosim.components.FmuCache`), ignores SIGINT (the terminal sends
   Ctrl-C to the whole process group: the client decides), and returns each run's Result;
-* a worker process that dies (an FMU that aborts) costs the runs it held: Dask retries them
-  on another worker (``allowed-failures``), after which they are ``failed`` with
-  "worker died"; the others complete;
-* SIGINT/SIGTERM in the client cancels what has not finished and returns what has,
-  marked, as :class:`cosim.errors.RunInterrupted` (its ``result`` is the list of outcomes).
+* runs travel in *batches*: one Dask task runs several runs one after another, sized from
+  the runs' measured wall time to about :data:`BATCH_SECONDS` (a Dask task costs the
+  client, the scheduler and the worker a few milliseconds, which on a machine whose cores
+  all run workers is taken from the runs; at the end batches shrink so that the workers
+  finish together). The client keeps about two batches per worker thread in flight and
+  submits more as they come back, so the batch size follows what it measures;
+* a worker process that dies (an FMU that aborts) costs the runs it held: Dask retries
+  them on another worker (``allowed-failures``); a batch that keeps killing its worker is
+  split into single runs, each with Dask's retries again, and a run that still kills its
+  worker is ``failed`` with "worker died"; the others complete;
+* SIGINT/SIGTERM in the client: no new batch starts, the workers are told to stop after
+  the run they are in (:func:`_stop`), what they finished within :data:`STOP_GRACE` comes
+  back, the rest is cancelled; :class:`cosim.errors.RunInterrupted` carries the finished
+  outcomes as its ``result``.
 """
 from __future__ import annotations
 
+import collections
+import contextlib
+import functools
+import logging
+import math
 import os
+import statistics
 import time
+import uuid
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 from cosim import interrupts
 from cosim.errors import RunInterrupted
 from cosim.results import Result
 
-__all__ = ["RunTask", "RunOutcome", "run_tasks", "execute", "default_workers", "ALLOWED_FAILURES"]
+__all__ = ["RunTask", "RunOutcome", "run_tasks", "execute", "execute_batch", "default_workers", "ALLOWED_FAILURES",
+           "BATCH_SECONDS"]
 
 #: how often Dask re-runs a task whose worker died before it is given up
 ALLOWED_FAILURES = 2
+#: wall time a batch of runs (one Dask task) aims at, s
+BATCH_SECONDS = 0.5
+#: the most runs in one batch
+MAX_BATCH = 64
+#: how long, after SIGINT/SIGTERM, the client waits for the runs in progress to come back, s
+STOP_GRACE = 5.0
 
 
 @dataclass(frozen=True)
@@ -131,15 +155,24 @@ def _fmu_cache() -> Any:
     return _CACHE[0]
 
 
+@functools.cache
+def _versions() -> dict[str, str]:
+    """:func:`cosim.runner.versions`, looked up once per process (it reads package metadata:
+    milliseconds, a noticeable part of a short run)."""
+    from cosim.runner import versions
+
+    return versions()
+
+
 def execute(task: RunTask) -> RunOutcome:
     """Run ``task`` here (a worker calls this); any failure is the outcome's, not raised."""
-    from cosim.runner import run_case, versions
+    from cosim.runner import run_case
 
     started = time.perf_counter()
     outcome = RunOutcome(key=task.key, status="failed", case=task.case, worker=f"pid {os.getpid()}")
     try:
         scenario = _worker_scenario(task)
-        package_versions = versions()
+        package_versions = dict(_versions())
         fmu_dir = Path(task.fmu_dir) if task.fmu_dir else None
         for name in scenario.case_order([task.case]):
             case = scenario.cases[name]
@@ -167,6 +200,26 @@ def execute(task: RunTask) -> RunOutcome:
         outcome.error = str(error).splitlines()[0] if str(error) else type(error).__name__
     outcome.wall_time = time.perf_counter() - started
     return outcome
+
+
+_STOPPED: set[str] = set()
+
+
+def _stop(batch_id: str) -> None:
+    """Tell this worker process to start no further run of sweep ``batch_id`` (the client
+    calls it on every worker with ``Client.run``, which runs beside the task thread)."""
+    _STOPPED.add(batch_id)
+
+
+def execute_batch(tasks: Sequence[RunTask], batch_id: str = "") -> list[RunOutcome]:
+    """Run ``tasks`` here one after another (a worker calls this); stops early, returning
+    what it finished, once the client has called :func:`_stop` for ``batch_id``."""
+    outcomes = []
+    for task in tasks:
+        if batch_id in _STOPPED:
+            break
+        outcomes.append(execute(task))
+    return outcomes
 
 
 def _ignore_sigint_plugin() -> Any:
@@ -198,8 +251,10 @@ def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
                      "distributed.worker.daemon": False, "distributed.logging.distributed": "error"})
     if scheduler:
         return Client(scheduler, timeout="10s"), None
-    cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=40)
+    with warnings.catch_warnings():  # the scheduler's HTTP server moves off a taken port 8787: fine
+        warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+        cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=40)
     return Client(cluster), cluster
 
 
@@ -262,34 +317,111 @@ def run_tasks(tasks: Sequence[RunTask], workers: int | None = None, scheduler: s
     return [outcomes[k] for k in keys]
 
 
+def _batch_size(walls: Sequence[float], remaining: int, threads: int) -> int:
+    """Runs per batch: about BATCH_SECONDS of work at the median wall time measured so far
+    (1 before anything is measured), fewer near the end so the last batches spread over
+    every worker thread."""
+    if not walls:
+        return 1
+    typical = max(statistics.median(walls), 1e-4)
+    balance = math.ceil(remaining / (2 * max(threads, 1)))
+    return max(1, min(int(BATCH_SECONDS / typical), balance, MAX_BATCH))
+
+
+@contextlib.contextmanager
+def _quiet_distributed() -> Iterator[None]:
+    """Dask's own log lines about a dying worker, a lost result being recomputed, a run given
+    up: each run's row says what became of it, so they are kept off the terminal."""
+    logger = logging.getLogger("distributed")
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
 def _run_on_dask(tasks: Sequence[RunTask], workers: int | None, scheduler: str | None,
                  arrived: Callable[[RunOutcome], None]) -> None:
-    from distributed import KilledWorker
+    with _quiet_distributed():
+        _dispatch(tasks, workers, scheduler, arrived)
+
+
+def _dispatch(tasks: Sequence[RunTask], workers: int | None, scheduler: str | None,
+              arrived: Callable[[RunOutcome], None]) -> None:
+    from distributed import KilledWorker, as_completed
 
     client, cluster = _client(workers, scheduler)
+    batch_id = uuid.uuid4().hex
     try:
         client.register_plugin(_ignore_sigint_plugin())
-        futures = {client.submit(execute, task, key=f"robocosim-{task.key}-{os.getpid()}", pure=False): task
-                   for task in tasks}
-        pending = dict(futures)
-        while pending and not interrupts.pending():
-            finished = [f for f in pending if f.done()]
-            if not finished:
-                time.sleep(0.02)
-                continue
-            for future in finished:
-                task = pending.pop(future)
-                try:
-                    outcome = future.result()
-                except KilledWorker:
-                    outcome = RunOutcome(key=task.key, status="failed", case=task.case,
-                                         error=f"worker died (the run was tried {ALLOWED_FAILURES + 1} times)")
-                except Exception as error:  # noqa: BLE001 -- lost connection, cancelled, ...
-                    outcome = RunOutcome(key=task.key, status="failed", case=task.case,
-                                         error=f"{type(error).__name__}: {error}".splitlines()[0])
-                arrived(outcome)
-        for future in pending:
-            future.cancel()
+        waiting = collections.deque(tasks)
+        alone: collections.deque[RunTask] = collections.deque()  # from batches that killed their worker
+        in_flight: dict[Any, list[RunTask]] = {}
+        walls: collections.deque[float] = collections.deque(maxlen=64)
+        # results are gathered in the background as each batch finishes; this thread hands
+        # them on, submits more, and checks for SIGINT/SIGTERM in between
+        finished = as_completed([], with_results=True, raise_errors=False)
+        threads = {"count": 0, "checked": -math.inf}
+
+        def thread_count() -> int:
+            if time.monotonic() - threads["checked"] > 1.0:
+                threads["count"] = max(1, sum(client.nthreads().values()))
+                threads["checked"] = time.monotonic()
+            return threads["count"]
+
+        def fill() -> None:
+            count = thread_count()
+            while (alone or waiting) and len(in_flight) < 2 * count:
+                if alone:
+                    batch = [alone.popleft()]
+                else:
+                    size = _batch_size(walls, len(waiting), count)
+                    batch = [waiting.popleft() for _ in range(min(size, len(waiting)))]
+                future = client.submit(execute_batch, batch, batch_id, pure=False,
+                                       key=f"robocosim-{batch[0].key}-{len(batch)}-{uuid.uuid4().hex[:8]}")
+                in_flight[future] = batch
+                finished.add(future)
+
+        def collect() -> None:
+            for future, value in finished.next_batch(block=False):
+                batch = in_flight.pop(future)
+                if isinstance(value, tuple) and len(value) == 3 and isinstance(value[1], BaseException):
+                    value = value[1]  # (type, exception, traceback) of a task that raised
+                if isinstance(value, list):
+                    for outcome in value:
+                        walls.append(outcome.wall_time)
+                        arrived(outcome)
+                elif isinstance(value, KilledWorker) and len(batch) > 1:
+                    alone.extend(batch)  # find the run that kills its worker: one at a time
+                else:
+                    if isinstance(value, KilledWorker):
+                        error = f"worker died (the run was tried {ALLOWED_FAILURES + 1} times)"
+                    else:  # lost connection, cancelled, ...
+                        error = f"{type(value).__name__}: {value}".splitlines()[0]
+                    for task in batch:
+                        arrived(RunOutcome(key=task.key, status="failed", case=task.case, error=error))
+                future.release()
+
+        fill()
+        while in_flight and not interrupts.pending():
+            if finished.has_ready():
+                collect()
+                fill()
+            else:
+                time.sleep(0.01)
+        if in_flight:  # interrupted: keep what the workers finish before they stop
+            try:
+                client.run(_stop, batch_id)
+            except Exception:  # a worker gone meanwhile: its runs are lost anyway
+                pass
+            deadline = time.monotonic() + STOP_GRACE
+            while in_flight and time.monotonic() < deadline:
+                if finished.has_ready():
+                    collect()
+                else:
+                    time.sleep(0.01)
+            client.cancel(list(in_flight))
     finally:
         client.close(timeout=10)
         if cluster is not None:

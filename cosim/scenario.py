@@ -29,6 +29,10 @@ A scenario file is a system description (see :mod:`cosim.system`) plus::
     carry = { "ctl.rule_base" = "ctl.rule_base_out" }   # ... parameter <- its final text output
     report = false                     # run it, but leave it out of the printed table
 
+    [sweeps.friction]                  # a study: variants of cases (cosim.sweep, robocosim sweep)
+    cases = ["sim2"]
+    grid = { "plant.fv" = [0.0, 0.2, 0.4], "ctl.model_scale" = "linspace(0.7, 1.0, 7)" }
+
     [[claims]]                         # orderings the paper states, checked on our numbers
     text = "the compensator beats plain FL"
     lhs = { case = "sim3", signal = "max", metric = "max_abs_error" }
@@ -49,6 +53,7 @@ once, before anything runs. :mod:`cosim.runner` takes the frozen :class:`Scenari
 from __future__ import annotations
 
 import copy
+import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -291,6 +296,7 @@ class Scenario:
     cases: Mapping[str, Case]
     claims: tuple[Claim, ...]
     overrides: Overrides = field(default_factory=Overrides)
+    sweeps: Mapping[str, Any] = field(default_factory=dict)  # name -> cosim.sweep.SweepSpec
 
     @property
     def labels(self) -> list[str]:
@@ -526,11 +532,37 @@ def _build(path: Path, data: dict[str, Any], table: schema.ScenarioFile, overrid
             problems.append(f"{where}: claims[{i}]: compares two numbers; one side must be a case's metric")
         claims.append(Claim(text=claim_table.text, lhs=sides[0], op=claim_table.op, rhs=sides[1],
                             factor=claim_table.factor))
+    sweeps = _sweeps(table, cases, all_tables, where, problems)
     if problems:
         raise ConfigurationError.from_problems(list(dict.fromkeys(problems)))
     return Scenario(name=path.stem, path=path, title=table.title or path.stem, source=table.source,
                     description=table.description, tracking=tracking, report_metrics=report_metrics,
-                    cases=cases, claims=tuple(claims), overrides=overrides)
+                    cases=cases, claims=tuple(claims), overrides=overrides, sweeps=sweeps)
+
+
+def _sweeps(table: schema.ScenarioFile, cases: Mapping[str, Case], all_tables: Mapping[str, Any], where: str,
+            problems: list[str]) -> dict[str, Any]:
+    """The ``[sweeps.NAME]`` tables as :class:`cosim.sweep.SweepSpec`, checked against the
+    loaded cases (those of a sweep's cases that were not loaded are checked when it runs)."""
+    from cosim.sweep import check_spec, spec_from_table
+
+    sweeps = {}
+    for name, sweep_table in table.sweeps.items():
+        label = f"{where}: sweeps.{name}"
+        try:
+            spec = spec_from_table(name, sweep_table, label)
+        except ConfigurationError as error:
+            problems.extend(error.problems)
+            continue
+        unknown = [c for c in spec.cases if c not in all_tables]
+        if unknown:
+            problems.append(f"{label}: no case {unknown[0]!r}; cases: {', '.join(all_tables)}")
+            continue
+        loaded = {c: cases[c] for c in spec.cases if c in cases}
+        if loaded:
+            problems.extend(check_spec(dataclasses.replace(spec, cases=tuple(loaded)), loaded, label))
+        sweeps[name] = spec
+    return sweeps
 
 
 def _collect(problems: list[str], per_case: dict[str, list[str]], where: str) -> None:

@@ -24,7 +24,7 @@ from cosim.metrics import METRIC_COLUMNS
 
 __all__ = [
     "ScenarioFile", "SystemTable", "CaseTable", "ComponentTable", "ExperimentTable", "TrackingTable",
-    "ClaimTable", "ClaimSideTable", "ReportTable", "ConnectionTarget", "parse", "ALGORITHMS", "CLAIM_OPS", "INTERFACES", "SOLVERS",
+    "ClaimTable", "ClaimSideTable", "ReportTable", "ConnectionTarget", "SweepTable", "SweepPlotTable", "parse", "ALGORITHMS", "CLAIM_OPS", "INTERFACES", "SOLVERS",
 ]
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -156,6 +156,33 @@ class CaseTable(_Table):
     connections: Connections | None = None
 
 
+class SweepPlotTable(_Table):
+    """``[sweeps.NAME.plot]``: what ``--plot`` draws (:func:`cosim.sweep.plot_sweep`)."""
+
+    metric: Metric | None = None
+    signal: str | None = None
+    ratio: list[str] | None = None
+
+
+class SweepTable(_Table):
+    """``[sweeps.NAME]``: a study over cases of the scenario (:mod:`cosim.sweep`).
+
+    ``grid`` maps a swept value (``"plant.fv"``, ``"plant.fv[2]"``, ``"dist.power_scale"``,
+    ``"ctl.model_scale"``) to its values, a list or ``"linspace(a, b, n)"`` /
+    ``"range(a, b[, step])"``; ``random`` maps one to a distribution, ``"uniform(a, b)"``,
+    ``"normal(mu, sigma)"`` or ``"integers(a, b)"``, drawn ``samples`` times.
+    """
+
+    title: str | None = None
+    description: str = ""
+    cases: list[str]
+    grid: dict[str, Union[list[ParameterValue], str]] = Field(default_factory=dict)
+    random: dict[str, str] = Field(default_factory=dict)
+    samples: int | None = None
+    seed: int | None = None
+    plot: SweepPlotTable = Field(default_factory=SweepPlotTable)
+
+
 class ScenarioFile(_Table):
     """A scenario file: a system plus tracking, cases, the paper's figures and claims."""
 
@@ -171,6 +198,7 @@ class ScenarioFile(_Table):
     cases: dict[str, CaseTable] | None = None
     paper: PaperTable = Field(default_factory=dict)
     claims: list[ClaimTable] = Field(default_factory=list)
+    sweeps: dict[str, SweepTable] = Field(default_factory=dict)
 
 
 # -- error messages ------------------------------------------------------------------------

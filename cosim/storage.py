@@ -34,7 +34,7 @@ from cosim.errors import ResultError
 __all__ = ["ResultWriter", "reading", "check_target", "is_result_dir", "MARKERS"]
 
 #: a directory holding one of these is a robocosim result (and may be replaced by a new one)
-MARKERS = ("resultset.json", "result.json")
+MARKERS = ("resultset.json", "result.json", "sweep.json")
 _STAGING = ".partial-"
 
 

@@ -8,6 +8,7 @@ The public API for scripts::
     same = robocosim.load_result("results/seed004_scara")
     robocosim.build_fmus(directory="fmus")             # FMUs for other tools
     robocosim.export_ssp("seed004_scara", "sim1", out="sim1.ssp")   # a whole system for other engines
+    table = robocosim.sweep("seed004_scara", grid={"plant.fv": [0, 0.2, 0.4]})   # one DataFrame row per run
 """
 from cosim.errors import ConfigurationError, RobocosimError, ScenarioError, SimulationError
 from cosim.export import build_fmus, default_fmu_dir
@@ -15,13 +16,14 @@ from cosim.results import Result, ResultSet, load_result
 from cosim.runner import run_scenario
 from cosim.scenario import load_scenario, scenario_names
 from cosim.ssp import export_scenario_ssp, read_ssp
+from cosim.sweep import load_sweep, sweep
 
 run = run_scenario
 export_ssp = export_scenario_ssp
 
 __all__ = [
     "run", "run_scenario", "load_result", "load_scenario", "scenario_names", "build_fmus", "export_ssp",
-    "read_ssp",
+    "read_ssp", "sweep", "load_sweep",
     "default_fmu_dir", "Result", "ResultSet", "RobocosimError", "ConfigurationError",
     "ScenarioError", "SimulationError",
 ]
