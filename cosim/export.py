@@ -33,7 +33,7 @@ import uuid
 import zipfile
 from functools import cache
 from pathlib import Path
-from typing import Iterable
+from typing import Any, Iterable
 from xml.dom import minidom
 from xml.etree.ElementTree import Element, SubElement, tostring
 
@@ -603,6 +603,12 @@ def fmu_is_current(path: Path) -> bool:
     return info.get("source_digest") == expected
 
 
+#: FMU files found current and unmodified in this process, by path, inode, mtime, size and
+#: the source digests: a run checks its FMUs, a worker of a sweep runs thousands, and each
+#: check reads and hashes the whole archive; a changed file (or source) is checked again
+_BUILT: set[tuple[Any, ...]] = set()
+
+
 def fmu_state(path: Path) -> str:
     """``"built"`` (current and unmodified), ``"stale"`` (built from other sources, or before
     contents were recorded), ``"modified"`` (its contents differ from what was built) or
@@ -610,6 +616,17 @@ def fmu_state(path: Path) -> str:
     path = Path(path)
     if not path.is_file():
         return "missing"
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_ino, stat.st_mtime_ns, stat.st_size, source_digest(), fmi3_source_digest())
+    if key in _BUILT:
+        return "built"
+    state = _fmu_state(path)
+    if state == "built":
+        _BUILT.add(key)
+    return state
+
+
+def _fmu_state(path: Path) -> str:
     info = build_info(path)
     if not fmu_is_current(path) or not info.get("contents_digest"):
         return "stale"

@@ -247,8 +247,7 @@ def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
     import dask
     from dask.distributed import Client, LocalCluster
 
-    dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
-                     "distributed.worker.daemon": False, "distributed.logging.distributed": "error"})
+    dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES, "distributed.worker.daemon": False})
     if scheduler:
         return Client(scheduler, timeout="10s"), None
     with warnings.catch_warnings():  # the scheduler's HTTP server moves off a taken port 8787: fine
@@ -266,7 +265,7 @@ def run_tasks(tasks: Sequence[RunTask], workers: int | None = None, scheduler: s
     Parameters
     ----------
     tasks : sequence of RunTask
-        Validated runs (see :func:`cosim.sweep.plan` for sweeps); keys must be unique.
+        Validated runs (see :func:`cosim.sweep.plan_sweep` for sweeps); keys must be unique.
     workers : int, optional
         Worker processes of the local cluster (default: :func:`default_workers`); 0 runs
         the tasks in this process, one after another (no isolation: for debugging).
@@ -287,14 +286,15 @@ def run_tasks(tasks: Sequence[RunTask], workers: int | None = None, scheduler: s
         raise ValueError("run keys must be unique")
     outcomes: dict[str, RunOutcome] = {}
     bar = _bar(len(tasks), progress, description)
+    failed = [0]
 
     def arrived(outcome: RunOutcome) -> None:
         outcomes[outcome.key] = outcome
         if on_outcome is not None:
             on_outcome(outcome)
         if bar is not None:
-            failed = sum(o.status != "completed" for o in outcomes.values())
-            bar.set_postfix_str(f"{failed} failed" if failed else "", refresh=False)
+            failed[0] += outcome.status != "completed"
+            bar.set_postfix_str(f"{failed[0]} failed" if failed[0] else "", refresh=False)
             bar.update(1)
 
     try:

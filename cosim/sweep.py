@@ -65,7 +65,7 @@ if TYPE_CHECKING:  # cosim.scenario imports this module
 __all__ = [
     "GridAxis", "RandomAxis", "PlotSpec", "SweepSpec", "PlannedRun", "SweepPlan", "SweepStore",
     "parse_grid", "parse_random", "spec_from_table", "check_spec", "plan_sweep", "sweep_row", "sweep_frame",
-    "run_sweep", "plot_sweep", "load_sweep", "signal_values", "sweep", "DISTRIBUTIONS", "STATUSES",
+    "run_sweep", "plot_sweep", "load_sweep", "signal_values", "sweep", "file_sweeps", "DISTRIBUTIONS", "STATUSES",
 ]
 
 #: distributions of random axes and their two arguments
@@ -836,7 +836,7 @@ class SweepStore:
         frame.to_csv(staging / "sweep.csv", index=False)
         keys = set(frame["key"])
         runs = staging / "runs"
-        for source in (self.target / "runs", self.journal / "runs"):
+        for source in (self.journal / "runs", self.target / "runs"):  # this sweep's runs, then those kept
             if not source.is_dir():
                 continue
             for folder in source.iterdir():
@@ -1081,6 +1081,9 @@ def plot_sweep(frame: pd.DataFrame, plan: SweepPlan, path: str | Path) -> Path:
                                  if isinstance(value, (int, float)) else f"{case}\n{value}")
                     papers.append(None if spec.plot.ratio else _paper_value(plan, case, metric, panel))
             ax.boxplot(data, tick_labels=names, showmeans=True)
+            finite = np.concatenate([d[np.isfinite(d)] for d in data]) if data else np.array([])
+            if len(finite) and finite.min() > 0 and finite.max() / finite.min() > 30:
+                ax.set_yscale("log")  # cases of very different size (two noise levels, say)
             for position, paper in enumerate(papers, start=1):
                 if paper is not None:
                     ax.hlines(paper, position - 0.4, position + 0.4, colors="tab:red", linestyles="--",
@@ -1131,7 +1134,9 @@ def plot_sweep(frame: pd.DataFrame, plan: SweepPlan, path: str | Path) -> Path:
             figure.colorbar(image, ax=ax, label=quantity + panel_unit(panel))
         for ax in list(axes.flat)[len(cells):]:
             ax.set_visible(False)
-    figure.suptitle(title, fontsize=11)
+    import textwrap
+
+    figure.suptitle(textwrap.fill(title, width=max(40, int(figure.get_figwidth() * 12))), fontsize=11)
     figure.tight_layout()
     path = Path(path)
     figure.savefig(path, dpi=110)
@@ -1222,12 +1227,17 @@ def sweep(scenario: str | Path, name: str | None = None, *, cases: Sequence[str]
 
     grid_axes = _axes(grid, parse_grid, "grid")
     random_axes = _axes(random, parse_random, "random")
-    file_scenario = load_scenario(scenario_path(scenario), cases=None) if name is not None else None
+    path = scenario_path(scenario)
+    if name is None and not (grid_axes or random_axes):
+        studies = ", ".join(file_sweeps(path)) or "none"
+        raise ConfigurationError(f"nothing to sweep: give --grid or --random, or a study of {path.stem} "
+                                 f"(its [sweeps.NAME] tables: {studies})")
     if name is not None:
-        if name not in file_scenario.sweeps:
-            known = ", ".join(file_scenario.sweeps) or "none"
-            raise ConfigurationError(f"scenario {file_scenario.name} has no sweep {name!r}; sweeps: {known}")
-        base = file_scenario.sweeps[name]
+        studies = file_sweeps(path)
+        if name not in studies:
+            raise ConfigurationError(f"scenario {path.stem} has no sweep {name!r}; sweeps: "
+                                     f"{', '.join(studies) or 'none'}")
+        base = studies[name]
     else:
         base = SweepSpec()
     spec = base.combined(cases=cases, grid=grid_axes, random=random_axes, samples=samples, seed=seed)
@@ -1248,6 +1258,21 @@ def sweep(scenario: str | Path, name: str | None = None, *, cases: Sequence[str]
         command = f"robocosim.sweep({str(scenario)!r}{', ' if shown else ''}{shown})"
     return run_sweep(plan, out=out, workers=workers, scheduler=scheduler, resume=resume, progress=progress,
                      plot=plot, command=command)
+
+
+def file_sweeps(path: str | Path) -> dict[str, SweepSpec]:
+    """The ``[sweeps.NAME]`` tables of a scenario file, parsed (their cases are checked when
+    the scenario loads, and each run when a sweep is planned)."""
+    from cosim import schema
+    from cosim.scenario import _is_ssp
+    from cosim.system import load_toml
+
+    path = Path(path)
+    if _is_ssp(path):
+        return {}
+    table = schema.parse(schema.ScenarioFile, load_toml(path), str(path))
+    return {name: spec_from_table(name, sweep_table, f"{path}: sweeps.{name}")
+            for name, sweep_table in table.sweeps.items()}
 
 
 def _saved_seed(out: Path) -> int | None:
