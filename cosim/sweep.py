@@ -678,13 +678,15 @@ def sweep_row(run: PlannedRun, outcome: "RunOutcome | None", labels: Sequence[st
     else:
         row.update(status=outcome.status, error=outcome.error, wall_time_s=float(outcome.wall_time))
     result = outcome.result if outcome is not None else None
-    completed = outcome is not None and outcome.status == "completed" and result is not None
-    for label in labels:
-        for metric in METRIC_COLUMNS:
-            value = math.nan
-            if completed and label in result.metrics.index:
-                value = float(result.metrics.at[label, metric])
-            row[f"{label}.{metric}"] = value
+    if outcome is not None and outcome.status == "completed" and result is not None:
+        # one conversion of the whole metrics table (per-cell pandas look-ups cost milliseconds a row)
+        metrics = result.metrics
+        values = metrics[list(METRIC_COLUMNS)].to_numpy(dtype=float)
+        if list(metrics.index) != list(labels):
+            values = metrics.reindex(index=list(labels), columns=list(METRIC_COLUMNS)).to_numpy(dtype=float)
+    else:
+        values = np.full((len(labels), len(METRIC_COLUMNS)), np.nan)
+    row.update(zip(metric_columns(labels), values.ravel().tolist()))
     return row
 
 
@@ -1077,8 +1079,9 @@ def plot_sweep(frame: pd.DataFrame, plan: SweepPlan, path: str | Path) -> Path:
                     (v, values[values.index.get_level_values(grid[0]) == v]) for v in spec.grid[0].values]
                 for value, group in groups:
                     data.append(group.dropna().to_numpy())
-                    names.append(case if value is None else f"{case}\n{grid[0]}={value:g}"
-                                 if isinstance(value, (int, float)) else f"{case}\n{value}")
+                    short = grid[0].partition(".")[2] if grid else ""
+                    names.append(case if value is None else f"{case}\n{short}={value:g}"
+                                 if isinstance(value, (int, float)) else f"{case}\n{short}={value}")
                     papers.append(None if spec.plot.ratio else _paper_value(plan, case, metric, panel))
             ax.boxplot(data, tick_labels=names, showmeans=True)
             finite = np.concatenate([d[np.isfinite(d)] for d in data]) if data else np.array([])

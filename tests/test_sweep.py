@@ -4,8 +4,8 @@ equal to the same runs done one by one.
 The fault tests use a third-party FMU written here with plain pythonfmu: a ramp ``y = gain *
 t`` against the reference ``r = t`` (so a run's max |e| is ``|gain - 1| * T`` in closed
 form) whose ``do_step`` calls ``os.abort()`` when ``gain`` equals its parameter ``abort_at``
--- the process dies as a segfaulting FMU's does -- and outputs NaN when ``gain`` equals
-``nan_at``.
+-- the process dies as a segfaulting FMU's does --, outputs NaN when ``gain`` equals
+``nan_at``, and sleeps ``pause`` seconds per step (runs of a known wall time).
 """
 from __future__ import annotations
 
@@ -33,6 +33,7 @@ RAMP_SCRIPT = '''"""A ramp y = gain * t beside its reference r = t; aborts the p
 import ctypes
 import math
 import os
+import time
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
@@ -45,9 +46,9 @@ class Ramp(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.gain, self.abort_at, self.nan_at = 1.0, -1.0, -1.0
+        self.gain, self.abort_at, self.nan_at, self.pause = 1.0, -1.0, -1.0, 0.0
         self.time = 0.0
-        for name in ("gain", "abort_at", "nan_at"):
+        for name in ("gain", "abort_at", "nan_at", "pause"):
             self.register_variable(Real(name, causality=Fmi2Causality.parameter,
                                         variability=Fmi2Variability.fixed))
         self.register_variable(Real("y", causality=Fmi2Causality.output,
@@ -58,6 +59,8 @@ class Ramp(Fmi2Slave):
     def do_step(self, current_time, step_size):
         if self.gain == self.abort_at:
             os.abort()
+        if self.pause > 0:
+            time.sleep(self.pause)  # a run of known wall time, whatever the machine
         self.time = current_time + step_size
         return True
 '''
@@ -252,9 +255,17 @@ def test_the_cli_refuses_a_bad_sweep_in_one_line_and_runs_nothing(tmp_path):
 
 # -- real sweeps ----------------------------------------------------------------------------
 
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")
 def test_rows_of_a_sweep_on_two_workers_equal_the_same_runs_done_one_by_one(tmp_path):
-    table = robocosim.sweep("seed004_scara", cases=["sim1"], grid={"plant.fv": [0.0, 0.2], "ctl.model_scale": [0.9, 1.0]},
-                            stop_time=0.3, workers=2, out=tmp_path / "sweep", keep_timeseries=True)
+    """On an existing Dask cluster of two worker processes, by its scheduler's address."""
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        table = robocosim.sweep("seed004_scara", cases=["sim1"],
+                                grid={"plant.fv": [0.0, 0.2], "ctl.model_scale": [0.9, 1.0]}, stop_time=0.3,
+                                scheduler=cluster.scheduler_address, out=tmp_path / "sweep", keep_timeseries=True)
+        workers = len(cluster.workers)
+    assert workers == 2
     assert list(table["status"]) == ["completed"] * 4
     assert table.equals(robocosim.load_sweep(tmp_path / "sweep"))
     metrics = [c for c in table.columns if c.startswith("joint ")]
@@ -295,10 +306,11 @@ def _journal_rows(out: Path) -> int:
     return len(list(rows.glob("*.json"))) if rows.is_dir() else 0
 
 
-def test_ctrl_c_keeps_finished_rows_and_resume_runs_only_the_rest(tmp_path):
+def test_ctrl_c_keeps_finished_rows_and_resume_runs_only_the_rest(ramp_scenario, tmp_path):
     out = tmp_path / "sweep"
-    command = [sys.executable, "-m", "cosim.cli", "sweep", "seed004_scara", "--case", "sim1",
-               "--grid", "plant.fv=linspace(0, 0.4, 16)", "--stop-time", "1.0", "--workers", "2", "--out", str(out),
+    # 12 runs of 20 steps of 25 ms each: about 0.5 s per run on any machine
+    command = [sys.executable, "-m", "cosim.cli", "sweep", str(ramp_scenario), "--grid",
+               "ramp.gain=linspace(0.5, 1.6, 12)", "--set", "ramp.pause=0.025", "--workers", "2", "--out", str(out),
                "--quiet"]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                start_new_session=True)
@@ -311,15 +323,15 @@ def test_ctrl_c_keeps_finished_rows_and_resume_runs_only_the_rest(tmp_path):
     assert process.returncode == 130, stderr
     assert "add --resume to run the rest" in stderr
     first = robocosim.load_sweep(out)
-    assert len(first) == 16
+    assert len(first) == 12
     done = first[first["status"] == "completed"]
-    assert 3 <= len(done) < 16 and set(first["status"]) == {"completed", "interrupted"}
+    assert 3 <= len(done) < 12 and set(first["status"]) == {"completed", "interrupted"}
     assert not (out.parent / f".{out.name}.rows").exists()  # its rows are in the result now
 
     resumed = subprocess.run(command + ["--resume"], capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     second = robocosim.load_sweep(out)
-    assert list(second["status"]) == ["completed"] * 16
+    assert list(second["status"]) == ["completed"] * 12
     assert list(second["key"]) == list(first["key"])
     # the runs finished before the interrupt were not run again (their wall times are the old ones)
     pd.testing.assert_frame_equal(second.set_index("key").loc[done["key"]], done.set_index("key"))
