@@ -37,6 +37,7 @@ import functools
 import logging
 import math
 import os
+import queue
 import statistics
 import time
 import uuid
@@ -247,7 +248,11 @@ def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
     import dask
     from dask.distributed import Client, LocalCluster
 
-    dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES, "distributed.worker.daemon": False})
+    # worker-saturation 1.0: a worker holds only the task it runs (Dask's default, 1.1, gives
+    # it a second one to start next), so a worker that dies makes only that task suspect:
+    # Dask counts a death against every task the worker held
+    dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES, "distributed.worker.daemon": False,
+                     "distributed.scheduler.worker-saturation": 1.0})
     if scheduler:
         return Client(scheduler, timeout="10s"), None
     with warnings.catch_warnings():  # the scheduler's HTTP server moves off a taken port 8787: fine
@@ -332,13 +337,18 @@ def _batch_size(walls: Sequence[float], remaining: int, threads: int) -> int:
 def _quiet_distributed() -> Iterator[None]:
     """Dask's own log lines about a dying worker, a lost result being recomputed, a run given
     up: each run's row says what became of it, so they are kept off the terminal."""
-    logger = logging.getLogger("distributed")
-    level = logger.level
-    logger.setLevel(logging.CRITICAL)
+    import distributed  # noqa: F401 -- its loggers exist once it is imported
+
+    names = ["distributed"] + [n for n in logging.root.manager.loggerDict if n.startswith("distributed.")]
+    loggers = [logging.getLogger(n) for n in names]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.CRITICAL)
     try:
         yield
     finally:
-        logger.setLevel(level)
+        for logger, level in zip(loggers, levels):
+            logger.setLevel(level)
 
 
 def _run_on_dask(tasks: Sequence[RunTask], workers: int | None, scheduler: str | None,
@@ -349,7 +359,7 @@ def _run_on_dask(tasks: Sequence[RunTask], workers: int | None, scheduler: str |
 
 def _dispatch(tasks: Sequence[RunTask], workers: int | None, scheduler: str | None,
               arrived: Callable[[RunOutcome], None]) -> None:
-    from distributed import KilledWorker, as_completed
+    from distributed import KilledWorker
 
     client, cluster = _client(workers, scheduler)
     batch_id = uuid.uuid4().hex
@@ -359,9 +369,7 @@ def _dispatch(tasks: Sequence[RunTask], workers: int | None, scheduler: str | No
         alone: collections.deque[RunTask] = collections.deque()  # from batches that killed their worker
         in_flight: dict[Any, list[RunTask]] = {}
         walls: collections.deque[float] = collections.deque(maxlen=64)
-        # results are gathered in the background as each batch finishes; this thread hands
-        # them on, submits more, and checks for SIGINT/SIGTERM in between
-        finished = as_completed([], with_results=True, raise_errors=False)
+        done: queue.SimpleQueue[Any] = queue.SimpleQueue()  # futures, put by Dask's thread as they finish
         threads = {"count": 0, "checked": -math.inf}
 
         def thread_count() -> int:
@@ -371,8 +379,11 @@ def _dispatch(tasks: Sequence[RunTask], workers: int | None, scheduler: str | No
             return threads["count"]
 
         def fill() -> None:
+            # one batch per worker thread, no more: Dask counts a worker's death against every
+            # task the worker holds, and a run waiting behind one that kills its worker must
+            # not be taken for a killer; the next batch is submitted as soon as one finishes
             count = thread_count()
-            while (alone or waiting) and len(in_flight) < 2 * count:
+            while (alone or waiting) and len(in_flight) < count:
                 if alone:
                     batch = [alone.popleft()]
                 else:
@@ -381,35 +392,49 @@ def _dispatch(tasks: Sequence[RunTask], workers: int | None, scheduler: str | No
                 future = client.submit(execute_batch, batch, batch_id, pure=False,
                                        key=f"robocosim-{batch[0].key}-{len(batch)}-{uuid.uuid4().hex[:8]}")
                 in_flight[future] = batch
-                finished.add(future)
+                future.add_done_callback(done.put)
 
-        def collect() -> None:
-            for future, value in finished.next_batch(block=False):
-                batch = in_flight.pop(future)
-                if isinstance(value, tuple) and len(value) == 3 and isinstance(value[1], BaseException):
-                    value = value[1]  # (type, exception, traceback) of a task that raised
-                if isinstance(value, list):
-                    for outcome in value:
+        def collect(ready: dict[Any, list[RunTask]]) -> None:
+            finished = [f for f in ready if f.status == "finished"]
+            values = dict(zip(finished, client.gather(finished))) if finished else {}
+            for future, batch in ready.items():
+                if future in values:
+                    for outcome in values[future]:
                         walls.append(outcome.wall_time)
                         arrived(outcome)
-                elif isinstance(value, KilledWorker) and len(batch) > 1:
+                    future.release()
+                    continue
+                try:
+                    error: BaseException | None = future.exception(timeout=10)
+                except Exception as gone:  # cancelled, lost connection, ...
+                    error = gone
+                if isinstance(error, KilledWorker) and len(batch) > 1:
                     alone.extend(batch)  # find the run that kills its worker: one at a time
                 else:
-                    if isinstance(value, KilledWorker):
-                        error = f"worker died (the run was tried {ALLOWED_FAILURES + 1} times)"
-                    else:  # lost connection, cancelled, ...
-                        error = f"{type(value).__name__}: {value}".splitlines()[0]
+                    if isinstance(error, KilledWorker):
+                        text = f"worker died (the run was tried {ALLOWED_FAILURES + 1} times)"
+                    else:
+                        text = f"{type(error).__name__}: {error}".splitlines()[0]
                     for task in batch:
-                        arrived(RunOutcome(key=task.key, status="failed", case=task.case, error=error))
+                        arrived(RunOutcome(key=task.key, status="failed", case=task.case, error=text))
                 future.release()
+
+        def ready(timeout: float) -> dict[Any, list[RunTask]]:
+            """The batches finished (done, failed or lost), taken out of ``in_flight``."""
+            try:
+                futures = [done.get(timeout=timeout)]
+            except queue.Empty:
+                return {}
+            while not done.empty():
+                futures.append(done.get())
+            return {f: in_flight.pop(f) for f in futures if f in in_flight}
 
         fill()
         while in_flight and not interrupts.pending():
-            if finished.has_ready():
-                collect()
-                fill()
-            else:
-                time.sleep(0.01)
+            finished = ready(0.1)
+            if finished:
+                fill()  # the workers' next batches first, then these results
+                collect(finished)
         if in_flight:  # interrupted: keep what the workers finish before they stop
             try:
                 client.run(_stop, batch_id)
@@ -417,10 +442,7 @@ def _dispatch(tasks: Sequence[RunTask], workers: int | None, scheduler: str | No
                 pass
             deadline = time.monotonic() + STOP_GRACE
             while in_flight and time.monotonic() < deadline:
-                if finished.has_ready():
-                    collect()
-                else:
-                    time.sleep(0.01)
+                collect(ready(0.1))
             client.cancel(list(in_flight))
     finally:
         client.close(timeout=10)
