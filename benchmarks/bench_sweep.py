@@ -19,9 +19,10 @@ Rerun with::
 
 Reported: runs per second; the speed-up of 2 workers over 1; the per-run overhead of the
 sweep on one worker, ``(sweep wall time / runs) / (alone wall time / runs) - 1`` (dispatch,
-result transfer, rows, files; the FMUs' reuse is in both). Goals (issue 12): speed-up >= 1.8,
-overhead <= 10 %. Say the machine's load (``uptime``) with the numbers: two cores shared by
-other jobs make both worse.
+result transfer, rows, files; the FMUs' reuse is in both), and the same ratio of CPU time
+(the workers', plus this process's: client and scheduler), which other jobs on the machine
+disturb less than wall time. Goals (issue 12): speed-up >= 1.8, overhead <= 10 %. The load
+is printed with the numbers: two cores shared by other jobs make both worse.
 
 ``soak``: 1000 runs of seed 004 sim 1 (0.3 s) on 2 workers; then the same sweep again
 while a thread SIGKILLs one worker process once half the rows are on disk. Checked: 1000
@@ -30,6 +31,7 @@ rows, every one completed, the same keys and the same metrics in both sweeps.
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import signal
 import statistics
@@ -39,7 +41,7 @@ import threading
 import time
 from pathlib import Path
 
-from cosim.parallel import execute
+from cosim.parallel import configure_dask, execute
 from cosim.runner import prepare_fmus
 from cosim.scenario import load_scenario
 from cosim.sweep import SweepSpec, parse_grid, plan_sweep, run_sweep
@@ -54,10 +56,9 @@ def _plan(runs: int, stop_time: float):
 
 
 def _cluster(workers: int):
-    import dask
     from dask.distributed import Client, LocalCluster
 
-    dask.config.set({"distributed.worker.daemon": False})
+    configure_dask()  # as cosim.parallel sets up its own clusters
     started = time.perf_counter()
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=50)
@@ -65,23 +66,32 @@ def _cluster(workers: int):
     return cluster, client, time.perf_counter() - started
 
 
-def _alone(plan) -> float:
+def _alone(plan) -> tuple[float, float]:
+    """Wall and CPU seconds of the runs one after another in this process."""
     tasks = plan.tasks()
     execute(tasks[0])  # this process's first run loads the scenario, extracts the FMUs
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     for task in tasks:
         outcome = execute(task)
         assert outcome.status == "completed", outcome.error
-    return time.perf_counter() - started
+    return time.perf_counter() - started, time.process_time() - cpu
 
 
-def _swept(plan, address: str, out: Path, warm) -> float:
+def _swept(plan, client, out: Path, warm) -> tuple[float, float]:
+    """Wall seconds of the sweep, and CPU seconds of its workers, this process (client and
+    scheduler) together."""
+    address = client.scheduler.address
     run_sweep(warm, out=out / "warm", scheduler=address)  # each worker: imports, scenario, FMUs
-    started = time.perf_counter()
+    workers = client.run(time.process_time)
+    started, cpu = time.perf_counter(), time.process_time()
     frame = run_sweep(plan, out=out / "sweep", scheduler=address)
-    elapsed = time.perf_counter() - started
+    elapsed, cpu = time.perf_counter() - started, time.process_time() - cpu
+    worker_cpu = sum(client.run(time.process_time)[w] - t for w, t in workers.items())
+    print(f"    {len(plan.runs)} runs: workers' CPU {worker_cpu / len(plan.runs) * 1e3:.1f} ms/run, "
+          f"this process (client, scheduler) {cpu / len(plan.runs) * 1e3:.1f} ms/run", flush=True)
+    cpu += worker_cpu
     assert (frame["status"] == "completed").all(), frame["error"].dropna().head()
-    return elapsed
+    return elapsed, cpu
 
 
 def throughput(runs: int, reps: int, stop_time: float) -> None:
@@ -91,23 +101,34 @@ def throughput(runs: int, reps: int, stop_time: float) -> None:
     for k, (_, _, start) in clusters.items():
         print(f"cluster of {k} worker(s) started in {start:.2f} s")
     times: dict[str, list[float]] = {"alone": [], "1 worker": [], "2 workers": []}
+    cpus: dict[str, list[float]] = {k: [] for k in times}
+    loads = [os.getloadavg()[0]]
     with tempfile.TemporaryDirectory() as tmp:
         for rep in range(reps):
-            times["alone"].append(_alone(plan))
+            wall, cpu = _alone(plan)
+            times["alone"].append(wall)
+            cpus["alone"].append(cpu)
             for k, label in ((1, "1 worker"), (2, "2 workers")):
                 cluster, client, _ = clusters[k]
-                times[label].append(_swept(plan, cluster.scheduler_address, Path(tmp) / f"{k}-{rep}", warm))
-            print(f"  rep {rep + 1}: " + ", ".join(f"{k} {v[-1]:.2f} s" for k, v in times.items()), flush=True)
+                wall, cpu = _swept(plan, client, Path(tmp) / f"{k}-{rep}", warm)
+                times[label].append(wall)
+                cpus[label].append(cpu)
+            loads.append(os.getloadavg()[0])
+            print(f"  rep {rep + 1}: " + ", ".join(f"{k} {v[-1]:.2f} s" for k, v in times.items())
+                  + f"  (load {loads[-1]:.2f})", flush=True)
     for cluster, client, _ in clusters.values():
         client.close()
         cluster.close()
     best = {k: min(v) for k, v in times.items()}
-    print(f"{runs} runs of seed004_scara sim1, {stop_time:g} s each ({int(stop_time / 0.001)} steps); "
-          f"best of {reps}, load {os.getloadavg()[0]:.2f}")
+    cpu = {k: min(v) for k, v in cpus.items()}
+    print(f"{runs} runs of seed004_scara sim1, {stop_time:g} s each ({int(stop_time / 0.001)} steps); best of "
+          f"{reps}; 1-minute load {min(loads):.2f}-{max(loads):.2f} (2 cores)")
     for label, value in best.items():
-        print(f"  {label:<10}: {value:7.2f} s  {runs / value:6.2f} runs/s  {value / runs * 1e3:6.1f} ms/run")
+        print(f"  {label:<10}: {value:7.2f} s  {runs / value:6.2f} runs/s  {value / runs * 1e3:6.1f} ms/run wall, "
+              f"{cpu[label] / runs * 1e3:6.1f} ms/run CPU (all processes)")
     print(f"  speed-up, 2 workers over 1: {best['1 worker'] / best['2 workers']:.2f}  (goal >= 1.8)")
-    print(f"  per-run overhead of the sweep on 1 worker: {best['1 worker'] / best['alone'] - 1:+.1%}  (goal <= 10 %)")
+    print(f"  per-run overhead of the sweep on 1 worker: {best['1 worker'] / best['alone'] - 1:+.1%} wall, "
+          f"{cpu['1 worker'] / cpu['alone'] - 1:+.1%} CPU  (goal <= 10 %)")
     print(f"  medians: " + ", ".join(f"{k} {statistics.median(v):.2f} s" for k, v in times.items()))
 
 
@@ -148,6 +169,7 @@ def soak(runs: int, stop_time: float) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    logging.getLogger("distributed").setLevel(logging.ERROR)
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("what", choices=("throughput", "soak"))
     parser.add_argument("--runs", type=int)

@@ -16,10 +16,10 @@ What runs where:
   Ctrl-C to the whole process group: the client decides), and returns each run's Result;
 * runs travel in *batches*: one Dask task runs several runs one after another, sized from
   the runs' measured wall time to about :data:`BATCH_SECONDS` (a Dask task costs the
-  client, the scheduler and the worker a few milliseconds, which on a machine whose cores
-  all run workers is taken from the runs; at the end batches shrink so that the workers
-  finish together). The client keeps about two batches per worker thread in flight and
-  submits more as they come back, so the batch size follows what it measures;
+  client's process, where a local cluster's scheduler runs, about 10 ms of CPU, which on a
+  machine whose cores all run workers is taken from the runs; at the end batches shrink so
+  that the workers finish together). The client keeps one batch per worker thread in flight and submits
+  the next as soon as one comes back, so the batch size follows what it measures;
 * a worker process that dies (an FMU that aborts) costs the runs it held: Dask retries
   them on another worker (``allowed-failures``); a batch that keeps killing its worker is
   split into single runs, each with Dask's retries again, and a run that still kills its
@@ -56,7 +56,7 @@ __all__ = ["RunTask", "RunOutcome", "run_tasks", "execute", "execute_batch", "de
 #: how often Dask re-runs a task whose worker died before it is given up
 ALLOWED_FAILURES = 2
 #: wall time a batch of runs (one Dask task) aims at, s
-BATCH_SECONDS = 0.5
+BATCH_SECONDS = 1.0
 #: the most runs in one batch
 MAX_BATCH = 64
 #: how long, after SIGINT/SIGTERM, the client waits for the runs in progress to come back, s
@@ -244,15 +244,30 @@ def _ignore_sigint_plugin() -> Any:
 
 # -- in the client -----------------------------------------------------------------------------
 
-def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
+def configure_dask() -> None:
+    """Dask settings for runs of FMUs (set before a cluster starts: its workers take them)."""
     import dask
+
+    dask.config.set({
+        "distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
+        "distributed.worker.daemon": False,
+        # a worker holds only the task it runs (the default 1.1 gives it the next one too):
+        # Dask counts a worker's death against every task the worker holds
+        "distributed.scheduler.worker-saturation": 1.0,
+        # a worker's own upkeep runs beside the runs, under the same GIL: its statistical
+        # profiler (a stack sample every 10 ms), its system and memory monitors and event-loop
+        # health ticks cost a few percent of a short run; these runs need none of them
+        "distributed.worker.profile.enabled": False,
+        "distributed.admin.system-monitor.interval": "2s",
+        "distributed.worker.memory.monitor-interval": "1s",
+        "distributed.admin.tick.interval": "500ms",
+    })
+
+
+def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
     from dask.distributed import Client, LocalCluster
 
-    # worker-saturation 1.0: a worker holds only the task it runs (Dask's default, 1.1, gives
-    # it a second one to start next), so a worker that dies makes only that task suspect:
-    # Dask counts a death against every task the worker held
-    dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES, "distributed.worker.daemon": False,
-                     "distributed.scheduler.worker-saturation": 1.0})
+    configure_dask()
     if scheduler:
         return Client(scheduler, timeout="10s"), None
     with warnings.catch_warnings():  # the scheduler's HTTP server moves off a taken port 8787: fine
