@@ -288,8 +288,12 @@ class SweepSpec:
 
         new_grid = merge(self.grid, grid, {a.target for a in random})
         new_random = merge(self.random, random, {a.target for a in grid})
-        return dataclasses.replace(self, cases=tuple(cases) if cases else self.cases, grid=new_grid,
-                                   random=new_random, samples=samples if samples is not None else self.samples,
+        new_cases = tuple(cases) if cases else self.cases
+        plot = self.plot
+        if plot.ratio and not set(plot.ratio) <= set(new_cases):  # the ratio's cases are not run
+            plot = dataclasses.replace(plot, ratio=None, signal=None if plot.signal == "all" else plot.signal)
+        return dataclasses.replace(self, cases=new_cases, grid=new_grid, random=new_random, plot=plot,
+                                   samples=samples if samples is not None else self.samples,
                                    seed=seed if seed is not None else self.seed)
 
     def problems(self, where: str) -> list[str]:
