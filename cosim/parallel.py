@@ -47,7 +47,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 from cosim import interrupts
-from cosim.errors import RunInterrupted
+from cosim.errors import ConfigurationError, RunInterrupted
 from cosim.results import Result
 
 __all__ = ["RunTask", "RunOutcome", "run_tasks", "execute", "execute_batch", "default_workers", "ALLOWED_FAILURES",
@@ -269,7 +269,11 @@ def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
 
     configure_dask()
     if scheduler:
-        return Client(scheduler, timeout="10s"), None
+        try:
+            return Client(scheduler, timeout="10s"), None
+        except (OSError, TimeoutError, ValueError) as error:
+            reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+            raise ConfigurationError(f"cannot use the Dask scheduler at {scheduler}: {reason}") from None
     with warnings.catch_warnings():  # the scheduler's HTTP server moves off a taken port 8787: fine
         warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
         cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
@@ -304,6 +308,8 @@ def run_tasks(tasks: Sequence[RunTask], workers: int | None = None, scheduler: s
     keys = [t.key for t in tasks]
     if len(set(keys)) != len(keys):
         raise ValueError("run keys must be unique")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
+        raise ConfigurationError(f"the number of workers must be 0 (no Dask) or more, got {workers!r}")
     outcomes: dict[str, RunOutcome] = {}
     bar = _bar(len(tasks), progress, description)
     failed = [0]

@@ -337,6 +337,21 @@ def test_ctrl_c_keeps_finished_rows_and_resume_runs_only_the_rest(ramp_scenario,
     pd.testing.assert_frame_equal(second.set_index("key").loc[done["key"]], done.set_index("key"))
 
 
+def test_a_negative_number_of_workers_is_refused(tmp_path):
+    with pytest.raises(ConfigurationError, match="number of workers must be 0"):
+        robocosim.sweep("seed004_scara", cases=["sim1"], grid={"plant.fv": [0.0]}, stop_time=0.05, workers=-1)
+
+
+def test_an_unusable_scheduler_address_is_a_one_line_error(tmp_path):
+    command = [sys.executable, "-m", "cosim.cli", "sweep", "seed004_scara", "--case", "sim1", "--grid", "plant.fv=0.0",
+               "--stop-time", "0.05", "--scheduler", "bogus://nowhere", "--out", str(tmp_path / "s")]
+    finished = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    assert finished.returncode == 2, finished.stderr
+    [line] = finished.stderr.strip().splitlines()
+    assert line.startswith("robocosim: error: cannot use the Dask scheduler at bogus://nowhere: unknown address scheme")
+    assert not (tmp_path / "s").exists()
+
+
 def test_resume_refuses_another_sweep_in_the_same_place(tmp_path):
     out = tmp_path / "s"
     robocosim.sweep("seed004_scara", cases=["sim1"], grid={"plant.fv": [0.0]}, stop_time=0.05, workers=0, out=out)
