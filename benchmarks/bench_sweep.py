@@ -22,7 +22,9 @@ sweep on one worker, ``(sweep wall time / runs) / (alone wall time / runs) - 1``
 result transfer, rows, files; the FMUs' reuse is in both), and the same ratio of CPU time
 (the workers', plus this process's: client and scheduler), which other jobs on the machine
 disturb less than wall time. Goals (issue 12): speed-up >= 1.8, overhead <= 10 %. The load
-is printed with the numbers: two cores shared by other jobs make both worse.
+is printed with the numbers: two cores shared by other jobs make both worse; so is the number
+of cores each variant obtained (its CPU seconds over its wall seconds), which bounds the
+speed-up 2 workers can show on a busy machine.
 
 ``soak``: 1000 runs of seed 004 sim 1 (0.3 s) on 2 workers; then the same sweep again
 while a thread SIGKILLs one worker process once half the rows are on disk. Checked: 1000
@@ -114,12 +116,14 @@ def throughput(runs: int, reps: int, stop_time: float) -> None:
                 times[label].append(wall)
                 cpus[label].append(cpu)
             loads.append(os.getloadavg()[0])
-            print(f"  rep {rep + 1}: " + ", ".join(f"{k} {v[-1]:.2f} s" for k, v in times.items())
-                  + f"  (load {loads[-1]:.2f})", flush=True)
+            print(f"  rep {rep + 1}: " + ", ".join(f"{k} {v[-1]:.2f} s ({cpus[k][-1] / v[-1]:.2f} cores)"
+                                                   for k, v in times.items())
+                  + f"; speed-up {times['1 worker'][-1] / times['2 workers'][-1]:.2f}  (load {loads[-1]:.2f})",
+                  flush=True)
     for cluster, client, _ in clusters.values():
         client.close()
         cluster.close()
-    best = {k: min(v) for k, v in times.items()}
+    best = {k: min(v) for k, v in times.items()}  # wall and CPU each the best of its repetitions
     cpu = {k: min(v) for k, v in cpus.items()}
     print(f"{runs} runs of seed004_scara sim1, {stop_time:g} s each ({int(stop_time / 0.001)} steps); best of "
           f"{reps}; 1-minute load {min(loads):.2f}-{max(loads):.2f} (2 cores)")
@@ -154,11 +158,13 @@ def soak(runs: int, stop_time: float) -> None:
             started = time.perf_counter()
             frame = run_sweep(plan, out=out, scheduler=cluster.scheduler_address)
             elapsed = time.perf_counter() - started
+            after = sorted(client.run(os.getpid).values())  # the nanny restarts a killed worker: a new pid
             client.close()
             cluster.close()
             counts = frame["status"].value_counts().to_dict()
             print(f"{label}: {len(frame)} rows in {elapsed:.1f} s, {counts}"
-                  + (f", killed pid {killed[0]}" if killed else ""), flush=True)
+                  + (f", killed pid {killed[0]} at {runs // 2} rows on disk; worker pids after: {after}"
+                     if killed else ""), flush=True)
             assert len(frame) == runs and counts == {"completed": runs}, counts
             assert not killed if label == "undisturbed" else killed
             results[label] = frame.set_index("key")
