@@ -10,6 +10,7 @@ The public API for scripts::
     robocosim.export_ssp("seed004_scara", "sim1", out="sim1.ssp")   # a whole system for other engines
     robocosim.reproduce(workers=2)                     # every paper scenario, results/report.html
     robocosim.report(["results"], "report.html")       # the report of results already on disk
+    table = robocosim.sweep("seed004_scara", grid={"plant.fv": [0, 0.2, 0.4]})   # one DataFrame row per run
 """
 from cosim.errors import ConfigurationError, RobocosimError, ScenarioError, SimulationError
 from cosim.export import build_fmus, default_fmu_dir
@@ -19,6 +20,7 @@ from cosim.scenario import load_scenario, scenario_names
 from cosim.reporting.html import build_report
 from cosim.reporting.reproduce import Reproduction, reproduce
 from cosim.ssp import export_scenario_ssp, read_ssp
+from cosim.sweep import load_sweep, sweep
 
 run = run_scenario
 export_ssp = export_scenario_ssp
@@ -26,7 +28,7 @@ report = build_report
 
 __all__ = [
     "run", "run_scenario", "load_result", "load_scenario", "scenario_names", "build_fmus", "export_ssp",
-    "read_ssp", "reproduce", "report", "Reproduction",
+    "read_ssp", "sweep", "load_sweep", "reproduce", "report", "Reproduction",
     "default_fmu_dir", "Result", "ResultSet", "RobocosimError", "ConfigurationError",
     "ScenarioError", "SimulationError",
 ]
