@@ -251,6 +251,62 @@ def _python_started_by_pythonfmu() -> bool:
     return not getattr(sys, "orig_argv", None)
 
 
+_EXIT_HANDLER: list[Any] = []  # the pinned library's handle, once registered (one per process)
+
+
+def _first_pythonfmu_library() -> ctypes.CDLL | None:
+    """The first pythonfmu 0.7 library the process loaded (the one glibc pins), if any.
+
+    ``dl_iterate_phdr`` lists the loaded objects in load order; the first that exports
+    ``finalizePythonInterpreter`` is the one whose ``STB_GNU_UNIQUE`` symbols the others
+    bind to, so it is never unmapped.
+    """
+    import os
+
+    class _Info(ctypes.Structure):
+        _fields_ = [("address", ctypes.c_void_p), ("name", ctypes.c_char_p)]
+
+    names: list[bytes] = []
+    visit = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(_Info), ctypes.c_size_t, ctypes.c_void_p)(
+        lambda info, size, data: names.append(info.contents.name or b"") or 0)
+    ctypes.CDLL(None).dl_iterate_phdr(visit, None)
+    for name in names:
+        if not name.endswith(b".so"):
+            continue
+        try:
+            library = ctypes.CDLL(name.decode(errors="replace"), mode=os.RTLD_NOLOAD | os.RTLD_NOW)
+        except OSError:
+            continue
+        if hasattr(library, "finalizePythonInterpreter"):
+            return library
+    return None
+
+
+def _finalize_python_first_at_exit() -> None:
+    """In a non-Python host, empty the pinned library's ``PyState`` first thing at ``exit()``.
+
+    There the same exit-time use after free happens (docs/architecture.md, pythonfmu defect
+    3), and the ``PyState`` cannot be destroyed early because it owns the interpreter. glibc
+    runs ``atexit``/``__cxa_atexit`` handlers in reverse order of registration, so a handler
+    registered now (after the library's static destructor was registered, at its load)
+    runs before it: it calls ``finalizePythonInterpreter``, which destroys the ``PyState``
+    (``Py_Finalize``, as the static destructor would have, from the exiting thread) and
+    empties the pointer, so that neither destructor touches freed memory afterwards. The
+    function is the pinned library's own C function, registered directly (no Python
+    callback runs at exit); the library is never unmapped, so its address stays valid.
+    """
+    if _EXIT_HANDLER:
+        return
+    library = _first_pythonfmu_library()
+    if library is None:
+        return
+    libc = ctypes.CDLL(None)
+    libc.__cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    libc.__cxa_atexit.restype = ctypes.c_int
+    if libc.__cxa_atexit(ctypes.cast(library.finalizePythonInterpreter, ctypes.c_void_p), None, None) == 0:
+        _EXIT_HANDLER.append(library)
+
+
 def _release_pythonfmu_state(resources: str | None, identifier: str) -> None:
     """Empty pythonfmu 0.7's per-library ``PyState`` pointer now, so that exit cannot crash.
 
@@ -271,7 +327,8 @@ def _release_pythonfmu_state(resources: str | None, identifier: str) -> None:
     if not resources or not sys.platform.startswith("linux"):
         return
     if _python_started_by_pythonfmu():
-        return  # the PyState owns this interpreter: destroying it now would finalize Python under us
+        _finalize_python_first_at_exit()  # the PyState owns this interpreter: not now, but first at exit
+        return
     handle = _loaded_library(resources, identifier)
     if handle is None:  # not running in an FMU (a build), or another layout
         return
