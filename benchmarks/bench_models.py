@@ -6,6 +6,7 @@ Rerun (from the root of a robocosim checkout, with its virtual environment)::
     python benchmarks/bench_models.py --before-rev f59432c --reps 5
     python benchmarks/bench_models.py --before /tmp/perf-before   # an existing copy of the old tree
     python benchmarks/bench_models.py --breakdown        # per-model time per step, this tree only
+    python benchmarks/bench_models.py --before-rev f59432c --fmu   # the FMU backend too
 
 The "before" tree is extracted with ``git archive <rev>`` into a temporary directory. Each
 measurement runs in a child process that imports either that tree (first on ``PYTHONPATH``)
@@ -27,7 +28,10 @@ and as ``models`` (the same model objects in a bare Gauss-Seidel loop: evaluate,
 connected outputs into the inputs, advance -- no master, no recording). And the Mamdani
 engine on the 13 x 13 table of ``bench_fuzzy.py`` (random labels): one input pair, a batch
 of 3, a batch of 3 with one shared numeric consequent table, a batch of 3 with one table per
-pair and the activations returned (the self-learning FLC's call).
+pair and the activations returned (the self-learning FLC's call). With ``--fmu``, also
+each case on the FMU backend (``simulate(system, backend="fmu")``, the FMUs built by the
+measured tree's own code), as the marginal CPU time per step between a short and a long run,
+so that loading and instantiating the FMUs cancel.
 """
 from __future__ import annotations
 
@@ -66,7 +70,8 @@ def _system(scenario: str, case: str, stop_time: float):
     from cosim.scenario import load_scenario
     from cosim.system import system_from_dict
 
-    data = load_scenario(scenario).cases[case].system
+    loaded = load_scenario(scenario).cases[case]
+    data = loaded.data if hasattr(loaded, "data") else loaded.system  # a dict before the loader (f59432c)
     data["experiment"]["stop_time"] = stop_time
     return system_from_dict(data)
 
@@ -144,7 +149,26 @@ def breakdown() -> None:
             print(f"  {key:18s} {seconds / steps * 1e6:7.1f} us/step")
 
 
-def measure_simulations() -> dict[str, float]:
+def fmu_step_cost(scenario: str, case: str, stop_time: float, fmu_dir: Path) -> float:
+    """CPU seconds per step of the FMU backend, FMU loading excluded: the marginal cost
+    between a run of ``stop_time / 4`` and one of ``stop_time`` (best of the internal repeats
+    of each), after a first run that builds the FMUs if they are missing or stale."""
+    from cosim.master import simulate
+
+    short, long = _system(scenario, case, stop_time / 4), _system(scenario, case, stop_time)
+
+    def run(system) -> None:
+        recording = simulate(system, backend="fmu", fmu_dir=fmu_dir)
+        assert recording.completed, recording.error
+
+    run(short)
+    cost = {}
+    for system in (short, long):
+        cost[system.steps] = best_cpu_time(lambda: run(system), 1)
+    return (cost[long.steps] - cost[short.steps]) / (long.steps - short.steps)
+
+
+def measure_simulations(fmu: bool = False) -> dict[str, float]:
     from cosim.master import simulate
 
     results = {}
@@ -158,6 +182,8 @@ def measure_simulations() -> dict[str, float]:
         results[f"{label} native"] = best_cpu_time(native, system.steps)
         run, steps = bare_loop(system)
         results[f"{label} models"] = best_cpu_time(run, steps)
+        if fmu:
+            results[f"{label} FMU backend"] = fmu_step_cost(scenario, case, stop_time, Path.cwd() / "fmus-bench")
     return results
 
 
@@ -196,19 +222,22 @@ def measure_mamdani(count: int = 2000) -> dict[str, float]:
     }
 
 
-def child() -> None:
-    results = measure_simulations()
+def child(fmu: bool) -> None:
+    results = measure_simulations(fmu)
     results.update(measure_mamdani())
     print(json.dumps(results))
 
 
-def run_child(tree: Path | None) -> dict[str, float]:
-    """Measurements of a child process importing ``tree`` (None: this checkout)."""
+def run_child(tree: Path | None, fmu: bool = False) -> dict[str, float]:
+    """Measurements of a child process importing ``tree`` (None: this checkout); with ``fmu``
+    also the FMU backend, its FMUs built by that tree's own code into ``fmus-bench/`` of it."""
     env = dict(os.environ)
+    env.pop("ROBOCOSIM_FMU_DIR", None)
     if tree is not None:
         env["PYTHONPATH"] = str(tree) + os.pathsep + env.get("PYTHONPATH", "")
     cwd = tree if tree is not None else Path(__file__).resolve().parent.parent
-    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child"], env=env, cwd=cwd,
+    command = [sys.executable, str(Path(__file__).resolve()), "--child"] + (["--fmu"] if fmu else [])
+    out = subprocess.run(command, env=env, cwd=cwd,
                          check=True, capture_output=True, text=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -225,10 +254,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--before", type=Path, help="an existing copy of the 'before' tree")
     parser.add_argument("--breakdown", action="store_true",
                         help="only: time per step of each model in the bare loop (this tree)")
+    parser.add_argument("--fmu", action="store_true",
+                        help="also the FMU backend (marginal CPU time per step, FMU loading excluded)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
-        child()
+        child(args.fmu)
         return 0
     if args.breakdown:
         breakdown()
@@ -246,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
         best: dict[str, dict[str, float]] = {"before": {}, "after": {}}
         for _ in range(args.reps):
             for which, tree in (("before", before_tree), ("after", None)):
-                for case, value in run_child(tree).items():
+                for case, value in run_child(tree, args.fmu).items():
                     best[which][case] = min(value, best[which].get(case, float("inf")))
     print(f"before: {label}   after: {repo} (working tree)   best of {args.reps} alternating runs, "
           f"CPU time")

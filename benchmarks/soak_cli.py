@@ -5,15 +5,20 @@ Rerun with::
     python benchmarks/soak_cli.py --runs 300                  # this checkout
     python benchmarks/soak_cli.py --runs 300 --before main    # main's code, unpacked with git archive
     python benchmarks/soak_cli.py --runs 40 --kinds interrupt --scenario seed004_scara
+    python benchmarks/soak_cli.py --runs 60 --kinds ecos      # the C++ host only
 
 Kinds, taken in turn: ``plain`` (scara_pid_step), ``plot`` (the same with ``--plot``),
 ``fail`` (a gain that makes the loop diverge: the run stops, exit 1) and ``interrupt``
 (SIGINT after a random time, by default 0.8-3.5 s, as Ctrl-C would; how an interrupted run ends is the
 master's business, so for those only crashes are told apart from other exits); and
 ``fmpy``, not the CLI: a plain fmpy host (``fmpy.simulate_fmu``) running seed 004's three
-FMUs in one process, as another tool would. A crash
+FMUs in one process, as another tool would; and ``ecos``, a host without Python: the ecos
+command-line tool (C++, libpython preloaded, as README's recipe) running seed 004's SSP
+(skipped when ecospy is not installed). A crash
 is an exit by a signal or with 134 (abort: glibc's heap checks) or 139 (SIGSEGV); its
-stderr tail is printed. Every run gets its own empty directory; the FMUs are built once,
+stderr tail is printed. An exit code a kind should not give (``fail`` anything but 1,
+``interrupt`` anything but 130 or 0, the others anything but 0) is counted as unexpected;
+the script exits 1 if there was a crash or an unexpected exit. Every run gets its own empty directory; the FMUs are built once,
 before the runs, into a directory of their own.
 
 This is a soak, not a benchmark: it counts, it does not time. One run takes 3-5 s.
@@ -32,7 +37,8 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-KINDS = ("plain", "plot", "fail", "interrupt", "fmpy")
+KINDS = ("plain", "plot", "fail", "interrupt", "fmpy", "ecos")
+EXPECTED = {"plain": {0}, "plot": {0}, "fail": {1}, "interrupt": {0, 130}, "fmpy": {0}, "ecos": {0}}
 FMPY_HOST = """
 import sys
 from fmpy import simulate_fmu
@@ -51,6 +57,20 @@ def _unpack(rev: str, target: Path) -> Path:
     with tarfile.open(archive) as tar:
         tar.extractall(target / "code", filter="data")
     return target / "code"
+
+
+def _ecos_command(code: Path, tmp: Path, env: dict[str, str]) -> tuple[list[str], dict[str, str]]:
+    """The ecos CLI on seed 004 sim 1's SSP (0.2 s), exported once by ``code``'s robocosim."""
+    ssp = tmp / "seed004_sim1.ssp"
+    subprocess.run([sys.executable, "-c", "import sys; from cosim.cli import main; sys.exit(main())", "export-ssp",
+                    "seed004_scara", "--case", "sim1", "--stop-time", "0.2", "-o", str(ssp)],
+                   env=env, check=True, capture_output=True)
+    sys.path.insert(0, str(ROOT / "tests"))
+    import engines
+
+    command, ecos_env = engines.ecos_cli_command(ssp, 1e-3, 200)
+    os.chmod(command[0], 0o755)
+    return command, {**ecos_env, "PYTHONPATH": os.pathsep.join([str(code), ecos_env["PYTHONPATH"]])}
 
 
 def _command(kind: str, scenario: str, out: Path) -> list[str]:
@@ -92,13 +112,24 @@ def main(argv: list[str] | None = None) -> int:
         env = dict(os.environ, PYTHONPATH=str(code), ROBOCOSIM_FMU_DIR=str(tmp_path / "fmus"))
         subprocess.run(_command("plain", args.scenario, tmp_path / "warm-up"), env=env, check=False,
                        capture_output=True)  # builds the FMUs once
+        if "ecos" in kinds:
+            try:
+                import ecospy  # noqa: F401
+            except ImportError:
+                print("ecospy not installed: no ecos runs")
+                kinds.remove("ecos")
+            else:
+                ecos = _ecos_command(code, tmp_path, env)
         counts: dict[str, collections.Counter] = {k: collections.Counter() for k in kinds}
-        crashes = 0
+        crashes = unexpected = 0
         for i in range(args.runs):
             kind = kinds[i % len(kinds)]
             work = tmp_path / f"run{i}"
             work.mkdir()
-            process = subprocess.Popen(_command(kind, args.scenario, work / "r"), env=env, cwd=work,
+            command, run_env = ecos if kind == "ecos" else (_command(kind, args.scenario, work / "r"), env)
+            if kind == "ecos":
+                run_env = {**run_env, "TMPDIR": str(work)}  # where ecos unpacks the archive
+            process = subprocess.Popen(command, env=run_env, cwd=work,
                                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
             if kind == "interrupt":
                 try:
@@ -111,6 +142,9 @@ def main(argv: list[str] | None = None) -> int:
             if is_crash(code):
                 crashes += 1
                 print(f"run {i} ({kind}): CRASH, exit {code}\n    " + "\n    ".join(stderr.strip().splitlines()[-4:]))
+            elif code not in EXPECTED[kind]:
+                unexpected += 1
+                print(f"run {i} ({kind}): unexpected exit {code}\n    " + "\n    ".join(stderr.strip().splitlines()[-4:]))
             print(f"{code} ", end="", flush=True)
         print()
     label = args.before or "this checkout"
@@ -119,8 +153,8 @@ def main(argv: list[str] | None = None) -> int:
         crashed = sum(n for c, n in counter.items() if is_crash(c))
         print(f"  {kind:<10} " + ", ".join(f"{c}: {n}" for c, n in sorted(counter.items()))
               + f"   -> {crashed} crash(es)")
-    print(f"crashes: {crashes} of {args.runs}")
-    return 1 if crashes else 0
+    print(f"crashes: {crashes} of {args.runs}; unexpected exits: {unexpected}")
+    return 1 if crashes or unexpected else 0
 
 
 if __name__ == "__main__":
