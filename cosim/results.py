@@ -145,6 +145,31 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
+def write_timeseries_csv(frame: pd.DataFrame, path: Path) -> None:
+    """Write a time series (index ``time``) as CSV, every float written to round-trip exactly.
+
+    pyarrow's CSV writer rather than ``DataFrame.to_csv``: pandas formats each float in
+    Python and took 1.1 s of the 1.3 s that saving a 70 000-row interrupted run took (a 300 s
+    run at 1 ms: about 20 s, longer than the simulation), pyarrow about a sixth of that. The
+    header is written here so that names are quoted only where CSV needs it, as pandas does
+    (a Modelica array name such as ``x[1,2]`` has a comma).
+    """
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    table = pa.Table.from_pandas(frame.reset_index(), preserve_index=False)
+    header = ",".join(_csv_field(str(name)) for name in table.column_names) + "\n"
+    with open(path, "wb") as out:
+        out.write(header.encode("utf-8"))
+        pacsv.write_csv(table, out, write_options=pacsv.WriteOptions(include_header=False, quoting_style="needed"))
+
+
+def _csv_field(text: str) -> str:
+    if any(c in text for c in ',"\r\n'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
 @dataclass
 class Result:
     """One run: ``timeseries`` (DataFrame indexed by ``time``), ``metrics`` (indexed by
@@ -177,7 +202,7 @@ class Result:
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
         self.timeseries.to_parquet(directory / "timeseries.parquet")
-        self.timeseries.to_csv(directory / "timeseries.csv")
+        write_timeseries_csv(self.timeseries, directory / "timeseries.csv")
         self.metrics.to_parquet(directory / "metrics.parquet")
         self.metrics.to_csv(directory / "metrics.csv")
         metadata = dict(self.metadata, rows=len(self.timeseries), metric_rows=len(self.metrics))

@@ -78,7 +78,7 @@ def test_the_run_directory_holds_exactly_the_documented_files(written):
 @pytest.mark.consistency  # a file round trip
 @pytest.mark.parametrize("case", ["sim1", "sim2"])
 def test_timeseries_files_hold_what_run_returned(written, case):
-    """Parquet exactly; CSV to the last bit (pandas writes the shortest round-trip repr)."""
+    """Parquet exactly; CSV to the last bit (floats written as their shortest round-trip form)."""
     out, results = written
     returned = results[case].timeseries
     assert returned.index.name == "time" and len(returned) == 1001
@@ -87,6 +87,22 @@ def test_timeseries_files_hold_what_run_returned(written, case):
     csv = read_csv_frame(out / case / "timeseries.csv", "time")
     pd.testing.assert_frame_equal(csv, returned, check_exact=False, rtol=1e-15, atol=0.0)
     assert list(csv.columns) == list(returned.columns) and "plant.q[3]" in csv.columns
+
+
+def test_the_timeseries_csv_round_trips_awkward_names_and_values(tmp_path):
+    """Names that need CSV quoting (a Modelica array ``x[1,2]``, a quote) and values at the
+    edges of the doubles read back exactly, with the header pandas would write."""
+    from cosim.results import write_timeseries_csv
+
+    values = [0.0, -0.0, 1e-300, 5e-324, 1.7976931348623157e308, 0.1, 1 / 3, -12345678901234.5, float("inf")]
+    frame = pd.DataFrame({"fmu.x[1,2]": values, 'a."b"': values[::-1], "plain.q[1]": np.arange(len(values)) * 0.1},
+                         index=pd.Index(np.arange(len(values)) * 1e-3, name="time"))
+    write_timeseries_csv(frame, tmp_path / "t.csv")
+    back = pd.read_csv(tmp_path / "t.csv", index_col="time")
+    pd.testing.assert_frame_equal(back, frame, check_exact=True)
+    assert np.signbit(back["fmu.x[1,2]"].iloc[1])  # -0.0 stays negative
+    header = (tmp_path / "t.csv").read_text().splitlines()[0]
+    assert header == 'time,"fmu.x[1,2]","a.""b""",plain.q[1]' == frame.to_csv().splitlines()[0]
 
 
 @pytest.mark.parametrize("case", ["sim1", "sim2"])
