@@ -9,7 +9,7 @@ Rerun with::
 
 Kinds, taken in turn: ``plain`` (scara_pid_step), ``plot`` (the same with ``--plot``),
 ``fail`` (a gain that makes the loop diverge: the run stops, exit 1) and ``interrupt``
-(SIGINT after a random time, by default 0.8-3.5 s, as Ctrl-C would; how an interrupted run ends is the
+(SIGINT after a random time, by default 0.4-1.3 s, as Ctrl-C would: start-up, loading, the run or saving; how an interrupted run ends is the
 master's business, so for those only crashes are told apart from other exits); and
 ``fmpy``, not the CLI: a plain fmpy host (``fmpy.simulate_fmu``) running seed 004's three
 FMUs in one process, as another tool would; and ``ecos``, a host without Python: the ecos
@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default="scara_pid_step")
     parser.add_argument("--before", help="soak this git revision's code instead of the working tree")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--interrupt-after", default="0.8,3.5", help="range of the SIGINT delay (s)")
+    parser.add_argument("--interrupt-after", default="0.4,1.3", help="range of the SIGINT delay (s); a plain run takes about 1.3 s")
     args = parser.parse_args(argv)
     kinds = [k for k in args.kinds.split(",") if k]
     unknown = set(kinds) - set(KINDS)

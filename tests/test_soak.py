@@ -13,7 +13,7 @@ SOAK = Path(__file__).resolve().parents[1] / "benchmarks" / "soak_cli.py"
 
 
 def test_a_small_soak_of_the_cli_has_no_crash_and_no_unexpected_exit():
-    done = subprocess.run([sys.executable, str(SOAK), "--runs", "12", "--seed", "0", "--interrupt-after", "0.5,2.5"],
+    done = subprocess.run([sys.executable, str(SOAK), "--runs", "12", "--seed", "0", "--interrupt-after", "0.4,1.3"],
                           capture_output=True, text=True, timeout=900)
     report = done.stdout[-3000:] + done.stderr[-2000:]
     assert done.returncode == 0, report
