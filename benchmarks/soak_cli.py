@@ -38,7 +38,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 KINDS = ("plain", "plot", "fail", "interrupt", "fmpy", "ecos")
-EXPECTED = {"plain": {0}, "plot": {0}, "fail": {1}, "interrupt": {0, 130}, "fmpy": {0}, "ecos": {0}}
+# interrupt: 130 (the CLI's "interrupted" exit), 0 (the run was over first) or -SIGINT (the
+# signal came while Python was still importing cosim.cli, before any robocosim code ran:
+# Python's own Ctrl-C exit, not a crash)
+EXPECTED = {"plain": {0}, "plot": {0}, "fail": {1}, "interrupt": {0, 130, -signal.SIGINT}, "fmpy": {0}, "ecos": {0}}
 FMPY_HOST = """
 import sys
 from fmpy import simulate_fmu
@@ -85,8 +88,11 @@ def _command(kind: str, scenario: str, out: Path) -> list[str]:
     return cli + args
 
 
-def is_crash(code: int) -> bool:
-    """An exit by a signal (negative: the process did not exit itself) or an abort/segfault."""
+def is_crash(code: int, kind: str = "plain") -> bool:
+    """An exit by a signal (negative: the process did not exit itself) or an abort/segfault;
+    for an interrupted run, the SIGINT it was sent excepted."""
+    if kind == "interrupt" and code == -signal.SIGINT:
+        return False
     return code < 0 or code in CRASH_CODES
 
 
@@ -104,6 +110,9 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"unknown kinds: {', '.join(sorted(unknown))}")
     rng = random.Random(args.seed)
+    # run from a background job, SIGINT may be ignored, and the children would inherit that:
+    # every run starts with Python's default SIGINT handling, as from a terminal
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     earliest, latest = (float(x) for x in args.interrupt_after.split(","))
 
     with tempfile.TemporaryDirectory(prefix="soak_cli_") as tmp:
@@ -139,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
             _, stderr = process.communicate()
             code = process.returncode
             counts[kind][code] += 1
-            if is_crash(code):
+            if is_crash(code, kind):
                 crashes += 1
                 print(f"run {i} ({kind}): CRASH, exit {code}\n    " + "\n    ".join(stderr.strip().splitlines()[-4:]))
             elif code not in EXPECTED[kind]:
@@ -150,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     label = args.before or "this checkout"
     print(f"{args.runs} runs of {args.scenario} ({label}); exit code: count")
     for kind, counter in counts.items():
-        crashed = sum(n for c, n in counter.items() if is_crash(c))
+        crashed = sum(n for c, n in counter.items() if is_crash(c, kind))
         print(f"  {kind:<10} " + ", ".join(f"{c}: {n}" for c, n in sorted(counter.items()))
               + f"   -> {crashed} crash(es)")
     print(f"crashes: {crashes} of {args.runs}; unexpected exits: {unexpected}")
