@@ -141,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--profile", action="store_true", help="profile the FMI 3.0 ME (RK4) plant")
     args = parser.parse_args(argv)
 
-    data = load_scenario("seed004_scara").cases["sim1"].system
+    data = load_scenario("seed004_scara").cases["sim1"].data
     data["experiment"]["stop_time"] = args.stop_time
     system = system_from_dict(data)
     steps = system.steps

@@ -42,7 +42,7 @@ import ctypes
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -609,23 +609,25 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
                 self._check(status, "fmi3SetTime", t)
             self._fmu_time = t
 
-    def _set_states(self, x: np.ndarray) -> None:
+    def _set_states(self, x: Sequence[float]) -> None:
         if x is not self._fmu_x:
-            self._x_view[:] = x
+            self._x_buf[: self._nx] = x  # a list (RK4's stages) or an array, into the ctypes buffer
             status = self._set_states_call(self._instance, self._x_buf, self._nx)
             if status > 1:
                 self._check(status, "fmi3SetContinuousStates", self._fmu_time)
             self._fmu_x = x
 
-    def _derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
-        """``dx/dt`` at ``(t, x)`` with the held inputs: the right-hand side RK4 sees."""
+    def _derivatives(self, t: float, x: Sequence[float]) -> list[float]:
+        """``dx/dt`` at ``(t, x)`` with the held inputs: the right-hand side RK4 sees (floats,
+        as ``plant_models.integrators.rk4_step`` works on lists: numpy scalars in its list
+        arithmetic cost more than the FMU call)."""
         self._set_time(t)
         self._set_states(x)
         self.derivative_calls += 1
         status = self._get_derivatives_call(self._instance, self._dx_buf, self._nx)
         if status > 1:
             self._check(status, "fmi3GetContinuousStateDerivatives", t)
-        return self._dx_view.copy()
+        return self._dx_view.tolist()
 
     def _completed_integrator_step(self, t: float) -> None:
         if not self._needs_completed_step:
