@@ -48,8 +48,11 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         if function in names:
             item.add_marker(pytest.mark.consistency)
             found[(item.path.name, function)] = True
-    # only files that were collected can be checked (``pytest tests/test_x.py`` collects one)
-    missing = [f"{file}::{name}" for file, names in CONSISTENCY.items() if file in collected_files
+    # only files that were collected whole can be checked (``pytest tests/test_x.py`` collects
+    # one; ``pytest tests/test_x.py::test_y`` only part of it)
+    partial = {Path(arg.split("::", 1)[0]).name for arg in config.args if "::" in arg}
+    missing = [f"{file}::{name}" for file, names in CONSISTENCY.items()
+               if file in collected_files and file not in partial
                for name in names if (file, name) not in found]
     if missing:
         raise pytest.UsageError(f"tests/conftest.py CONSISTENCY names tests that do not exist: {', '.join(missing)}")
