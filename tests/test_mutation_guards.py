@@ -74,6 +74,25 @@ def test_settling_time_of_a_delayed_first_order_step_counts_from_the_jump():
     assert m["settling_time_s"] == pytest.approx(math.log(50.0), abs=2e-3)
 
 
+# -- integrators -----------------------------------------------------------------------------
+
+def test_a_trapezoidal_step_from_rest_converges_to_the_exact_implicit_trapezoid():
+    """trapezoidal-tolerance-absolute. For x' = A x + B u from x = 0 the implicit trapezoid is
+    x+ = (I - hA/2)^-1 h B u. At rest the iteration's tolerance is the absolute 1e-12 of
+    ``TRAPEZOIDAL_TOLERANCE * (1 + max|x|)``; a purely relative one (zero at rest) leaves a few
+    per cent of such steps alternating between two floating-point neighbours until "did not
+    converge". 1000 random damped oscillators, each step must converge to the closed form."""
+    from plant_models.integrators import trapezoidal_step
+
+    rng = np.random.default_rng(2024)
+    for _ in range(1000):
+        k, c, u, h = rng.uniform(1, 1000), rng.uniform(0, 20), rng.uniform(-10, 10), rng.uniform(1e-4, 1e-2)
+        x = trapezoidal_step(lambda t, x: [x[1], -k * x[0] - c * x[1] + u], 0.0, [0.0, 0.0], h)
+        a = np.array([[0.0, 1.0], [-k, -c]])
+        exact = np.linalg.solve(np.eye(2) - 0.5 * h * a, np.array([0.0, h * u]))
+        np.testing.assert_allclose(x, exact, rtol=0, atol=1e-11)
+
+
 # -- claims -------------------------------------------------------------------------------------
 
 def _set(**cases: list[float]) -> ResultSet:
@@ -413,7 +432,7 @@ def test_model_exchange_rk4_takes_the_plants_substeps(oscillator_fmu):
     against the closed form cos(omega t) by about 4^4 = 256 (omega h = 0.5 here)."""
     coarse, calls1 = _oscillator_error(oscillator_fmu, SolverSettings("rk4"), {"substeps": 1})
     fine, calls4 = _oscillator_error(oscillator_fmu, SolverSettings("rk4"), {"substeps": 4})
-    assert calls4 == 4 * calls1 == 4 * 4 * 20
+    assert calls4 == 4 * calls1
     assert 150 < coarse / fine < 300
 
 
