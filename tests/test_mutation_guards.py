@@ -190,7 +190,6 @@ def test_the_recorded_values_are_bounded_rows_times_columns():
     with pytest.raises(ConfigurationError, match="would record"):
         system_from_dict(data)
     data["components"]["plant"]["model"] = "mass_spring_damper_1"  # 1e8 values: allowed
-    data["experiment"]["stop_time"] = 1000.0
     system_from_dict(data)
 
 

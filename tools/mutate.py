@@ -49,6 +49,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import tomllib
 from dataclasses import dataclass
@@ -219,6 +220,21 @@ class Outcome:
     output: str = ""
 
 
+#: pytest processes running now (each the leader of its own process group), for Ctrl-C
+_RUNNING: set[subprocess.Popen] = set()
+_RUNNING_LOCK = threading.Lock()
+
+
+def stop_running() -> None:
+    """Kill every pytest this process started that is still running, with what it started."""
+    with _RUNNING_LOCK:
+        for process in list(_RUNNING):
+            try:
+                os.killpg(process.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
 _FAILURE = re.compile(r"^(?:FAILED|ERROR) (.+?)(?: - .*)?$", re.MULTILINE)
 
 
@@ -229,12 +245,17 @@ def run_pytest(python: str, folder: Path, arguments: tuple[str, ...], timeout: f
     process = subprocess.Popen([python, "-m", "pytest", *options, *arguments], cwd=folder / "tree",
                                env=copy_environment(folder), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                text=True, start_new_session=True)
+    with _RUNNING_LOCK:
+        _RUNNING.add(process)
     try:
         output, _ = process.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         os.killpg(process.pid, signal.SIGKILL)  # pytest and whatever it started (CLI runs, workers)
         output, _ = process.communicate()
         return Outcome("timeout", f"(no result after {timeout:g} s)", time.perf_counter() - started, output)
+    finally:
+        with _RUNNING_LOCK:
+            _RUNNING.discard(process)
     seconds = time.perf_counter() - started
     if process.returncode == 0:
         return Outcome("survived", "", seconds, output)
@@ -391,7 +412,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mutate: error: {error}", file=sys.stderr)
         return 2
     rows: dict[str, tuple[Mutation, Outcome]] = {}
-    with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+    pool = concurrent.futures.ThreadPoolExecutor(max_workers=max(1, args.jobs))
+    try:
         futures = {pool.submit(run_mutation, m, root, files, args.python, args.timeout, args.keep): m
                    for m in selected}
         for future in concurrent.futures.as_completed(futures):
@@ -405,6 +427,12 @@ def main(argv: list[str] | None = None) -> int:
                   + (f" {outcome.first_failure}" if outcome.first_failure else ""), file=sys.stderr, flush=True)
             if args.keep is not None:
                 (args.keep / mutation.id / "pytest.txt").write_text(outcome.output)
+    except KeyboardInterrupt:
+        pool.shutdown(wait=False, cancel_futures=True)
+        stop_running()
+        print(f"mutate: interrupted after {len(rows)} of {len(selected)} mutations", file=sys.stderr)
+        return 130
+    pool.shutdown()
     ordered = [rows[m.id] for m in selected]
     print(_table(ordered))
     counts = {status: sum(1 for _, o in ordered if o.status == status)
