@@ -24,7 +24,7 @@ from cosim.metrics import METRIC_COLUMNS
 
 __all__ = [
     "ScenarioFile", "SystemTable", "CaseTable", "ComponentTable", "ExperimentTable", "TrackingTable",
-    "ClaimTable", "ClaimSideTable", "ReportTable", "ConnectionTarget", "parse", "ALGORITHMS", "CLAIM_OPS", "INTERFACES", "SOLVERS",
+    "ClaimTable", "ClaimSideTable", "FigureTable", "ReportTable", "ConnectionTarget", "SweepTable", "SweepPlotTable", "parse", "ALGORITHMS", "CLAIM_OPS", "INTERFACES", "SOLVERS",
 ]
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -127,19 +127,46 @@ ClaimSide = Annotated[
     Union[Annotated[ClaimSideTable, Tag("metric")], Annotated[float, Tag("number")]],
     Discriminator(_side_kind),
 ]
-#: a paper's figure: a number, or a bound such as ``"< 1e-3"`` (parsed by PaperFigure)
-Figure = Union[float, str]
+class FigureTable(_Table):
+    """A paper's figure with its source: ``{ value = "< 1e-2", where = "fig. 6", reason = "...",
+    fidelity = "#anchor" }`` (``reason``: one line on why ours differs, shown where it fails;
+    ``fidelity``: the section of docs/fidelity.md that explains it)."""
+
+    value: Union[float, str]
+    where: str | None = None
+    reason: str | None = None
+    fidelity: str | None = None
+
+
+def _figure_kind(value: Any) -> str:
+    if isinstance(value, (dict, FigureTable)):
+        return "figure table"
+    return "figure number" if isinstance(value, (int, float)) and not isinstance(value, bool) else "figure text"
+
+
+#: a paper's figure: a number, a bound such as ``"< 1e-3"`` (parsed by PaperFigure), or either
+#: with its source (FigureTable)
+Figure = Annotated[
+    Union[Annotated[float, Tag("figure number")], Annotated[str, Tag("figure text")],
+          Annotated[FigureTable, Tag("figure table")]],
+    Discriminator(_figure_kind),
+]
 PaperTable = dict[str, dict[Metric, Figure]]
 
 
 class ClaimTable(_Table):
-    """``[[claims]]``: ``lhs op factor * rhs``, an ordering a paper states."""
+    """``[[claims]]``: ``lhs op factor * rhs``, an ordering a paper states; ``where`` (section,
+    table, figure), ``reason`` (one line, shown where it fails) and ``fidelity`` (an anchor of
+    docs/fidelity.md) are for the report."""
 
     text: str = ""
     lhs: ClaimSide
     op: ClaimOp
     rhs: ClaimSide
     factor: float = 1.0
+    where: str | None = None
+    reason: str | None = None
+    fidelity: str | None = None
 
 
 class CaseTable(_Table):
@@ -147,6 +174,7 @@ class CaseTable(_Table):
 
     title: str | None = None
     description: str | None = None
+    where: str | None = None  # where the paper reports this case (section, table, figure)
     paper: PaperTable = Field(default_factory=dict)
     carry_from: str | None = None
     carry: dict[str, str] = Field(default_factory=dict)
@@ -154,6 +182,33 @@ class CaseTable(_Table):
     experiment: ExperimentTable | None = None
     components: dict[str, ComponentTable] | None = None
     connections: Connections | None = None
+
+
+class SweepPlotTable(_Table):
+    """``[sweeps.NAME.plot]``: what ``--plot`` draws (:func:`cosim.sweep.plot_sweep`)."""
+
+    metric: Metric | None = None
+    signal: str | None = None
+    ratio: list[str] | None = None
+
+
+class SweepTable(_Table):
+    """``[sweeps.NAME]``: a study over cases of the scenario (:mod:`cosim.sweep`).
+
+    ``grid`` maps a swept value (``"plant.fv"``, ``"plant.fv[2]"``, ``"dist.power_scale"``,
+    ``"ctl.model_scale"``) to its values, a list or ``"linspace(a, b, n)"`` /
+    ``"range(a, b[, step])"``; ``random`` maps one to a distribution, ``"uniform(a, b)"``,
+    ``"normal(mu, sigma)"`` or ``"integers(a, b)"``, drawn ``samples`` times.
+    """
+
+    title: str | None = None
+    description: str = ""
+    cases: list[str]
+    grid: dict[str, Union[list[ParameterValue], str]] = Field(default_factory=dict)
+    random: dict[str, str] = Field(default_factory=dict)
+    samples: int | None = None
+    seed: int | None = None
+    plot: SweepPlotTable = Field(default_factory=SweepPlotTable)
 
 
 class ScenarioFile(_Table):
@@ -171,6 +226,7 @@ class ScenarioFile(_Table):
     cases: dict[str, CaseTable] | None = None
     paper: PaperTable = Field(default_factory=dict)
     claims: list[ClaimTable] = Field(default_factory=list)
+    sweeps: dict[str, SweepTable] = Field(default_factory=dict)
 
 
 # -- error messages ------------------------------------------------------------------------
@@ -225,7 +281,8 @@ def _table_at(root: type[BaseModel], loc: tuple[Any, ...]) -> type[BaseModel] | 
 
 
 def _message(root: type[BaseModel], error: dict[str, Any]) -> tuple[str, str]:
-    loc = tuple(p for p in error["loc"] if p not in ("metric", "number", "str", "float", "[key]"))
+    tags = ("metric", "number", "str", "float", "[key]", "figure number", "figure text", "figure table")
+    loc = tuple(p for p in error["loc"] if p not in tags)
     kind = error["type"]
     if kind == "extra_forbidden":
         table = _table_at(root, loc[:-1])
