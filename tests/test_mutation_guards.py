@@ -105,6 +105,16 @@ def _set(**cases: list[float]) -> ResultSet:
     return ResultSet(scenario="hand-made", results=results)
 
 
+def test_a_paper_value_without_a_bound_is_compared_as_ours_over_the_papers():
+    """figure-ratio-inverted. Ours 3 beside the paper's 2 is x1.5 (README: "shown with the ratio
+    ours/paper"); 1 beside 4 is x0.25; bounds give holds/fails, at equality as written."""
+    results = _set(a=[3.0, 1.0, 2.0])
+    results.metadata["paper"] = {"a": {"joint 1": {"max_abs_error": 2.0}, "joint 2": {"max_abs_error": "~4"},
+                                       "joint 3": {"max_abs_error": "<= 2"}}}
+    verdicts = results.comparison().set_index("signal")["verdict"].to_dict()
+    assert verdicts == {"joint 1": "x1.5", "joint 2": "x0.25", "joint 3": "holds"}
+
+
 def test_claims_aggregate_and_compare_as_written():
     """claims-max-as-min, claims-mean-as-median, claims-all-as-any, claims-op-strictness.
     Case a has 1, 2, 6 on its three joints (max 6, mean 3, median 2, min 1), case b 2, 2, 2."""
