@@ -225,12 +225,13 @@ _decref.argtypes = [ctypes.py_object]
 _decref.restype = None
 
 
-def _loaded_library(resources: str, identifier: str) -> ctypes.CDLL | None:
-    """The FMU's own shared library (Linux layout), if it is loaded; a new reference to it."""
+def _loaded_library(resources: str, identifier: str, platform: str = "linux64") -> ctypes.CDLL | None:
+    """The FMU's own shared library (Linux; ``platform`` is the FMI 2.0 folder name,
+    ``x86_64-linux`` in FMI 3.0), if it is loaded; a new reference to it."""
     import os
     from pathlib import Path
 
-    library = Path(resources).parent / "binaries" / "linux64" / f"{identifier}.so"
+    library = Path(resources).parent / "binaries" / platform / f"{identifier}.so"
     try:
         return ctypes.CDLL(str(library), mode=os.RTLD_NOLOAD | os.RTLD_NOW)
     except OSError:
@@ -251,15 +252,17 @@ def _python_started_by_pythonfmu() -> bool:
     return not getattr(sys, "orig_argv", None)
 
 
-_EXIT_HANDLER: list[Any] = []  # the pinned library's handle, once registered (one per process)
+_EXIT_HANDLERS: dict[str, Any] = {}  # FMI entry point -> the pinned library registered (once per process)
 
 
-def _first_pythonfmu_library() -> ctypes.CDLL | None:
-    """The first pythonfmu 0.7 library the process loaded (the one glibc pins), if any.
+def _first_pythonfmu_library(entry_point: str = "fmi2Instantiate") -> ctypes.CDLL | None:
+    """The first library of a pythonfmu family the process loaded (the one glibc pins).
 
     ``dl_iterate_phdr`` lists the loaded objects in load order; the first that exports
-    ``finalizePythonInterpreter`` is the one whose ``STB_GNU_UNIQUE`` symbols the others
-    bind to, so it is never unmapped.
+    ``finalizePythonInterpreter`` and ``entry_point`` (``fmi2Instantiate``: pythonfmu 0.7;
+    ``fmi3InstantiateCoSimulation``: pythonfmu3, whose library has the same design) is the
+    one whose ``STB_GNU_UNIQUE`` symbols the others of its family bind to, so it is never
+    unmapped.
     """
     import os
 
@@ -277,12 +280,12 @@ def _first_pythonfmu_library() -> ctypes.CDLL | None:
             library = ctypes.CDLL(name.decode(errors="replace"), mode=os.RTLD_NOLOAD | os.RTLD_NOW)
         except OSError:
             continue
-        if hasattr(library, "finalizePythonInterpreter"):
+        if hasattr(library, "finalizePythonInterpreter") and hasattr(library, entry_point):
             return library
     return None
 
 
-def _finalize_python_first_at_exit() -> None:
+def _finalize_python_first_at_exit(entry_point: str = "fmi2Instantiate") -> None:
     """In a non-Python host, empty the pinned library's ``PyState`` first thing at ``exit()``.
 
     There the same exit-time use after free happens (docs/architecture.md, pythonfmu defect
@@ -295,19 +298,20 @@ def _finalize_python_first_at_exit() -> None:
     function is the pinned library's own C function, registered directly (no Python
     callback runs at exit); the library is never unmapped, so its address stays valid.
     """
-    if _EXIT_HANDLER:
+    if entry_point in _EXIT_HANDLERS:
         return
-    library = _first_pythonfmu_library()
+    library = _first_pythonfmu_library(entry_point)
     if library is None:
         return
     libc = ctypes.CDLL(None)
     libc.__cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
     libc.__cxa_atexit.restype = ctypes.c_int
     if libc.__cxa_atexit(ctypes.cast(library.finalizePythonInterpreter, ctypes.c_void_p), None, None) == 0:
-        _EXIT_HANDLER.append(library)
+        _EXIT_HANDLERS[entry_point] = library
 
 
-def _release_pythonfmu_state(resources: str | None, identifier: str) -> None:
+def _release_pythonfmu_state(resources: str | None, identifier: str, platform: str = "linux64",
+                             entry_point: str = "fmi2Instantiate") -> None:
     """Empty pythonfmu 0.7's per-library ``PyState`` pointer now, so that exit cannot crash.
 
     pythonfmu 0.7's library keeps a global ``std::shared_ptr<PyState>``, released by two
@@ -327,9 +331,9 @@ def _release_pythonfmu_state(resources: str | None, identifier: str) -> None:
     if not resources or not sys.platform.startswith("linux"):
         return
     if _python_started_by_pythonfmu():
-        _finalize_python_first_at_exit()  # the PyState owns this interpreter: not now, but first at exit
+        _finalize_python_first_at_exit(entry_point)  # the PyState owns this interpreter: not now, but first at exit
         return
-    handle = _loaded_library(resources, identifier)
+    handle = _loaded_library(resources, identifier, platform)
     if handle is None:  # not running in an FMU (a build), or another layout
         return
     try:
