@@ -61,6 +61,10 @@ BATCH_SECONDS = 1.0
 MAX_BATCH = 64
 #: how long, after SIGINT/SIGTERM, the client waits for the runs in progress to come back, s
 STOP_GRACE = 5.0
+# a local cluster with no worker for this long has lost them for good (a nanny restarts a dead
+# worker within seconds): its runs are failed instead of waited for. Not for --scheduler,
+# where an adaptive deployment may legitimately have no worker until it scales up.
+WORKERLESS_GRACE = 60.0
 
 
 @dataclass(frozen=True)
@@ -391,13 +395,21 @@ def _dispatch(tasks: Sequence[RunTask], workers: int | None, scheduler: str | No
         in_flight: dict[Any, list[RunTask]] = {}
         walls: collections.deque[float] = collections.deque(maxlen=64)
         done: queue.SimpleQueue[Any] = queue.SimpleQueue()  # futures, put by Dask's thread as they finish
-        threads = {"count": 0, "checked": -math.inf}
+        threads = {"count": 0, "checked": -math.inf, "none_since": None}
 
         def thread_count() -> int:
             if time.monotonic() - threads["checked"] > 1.0:
-                threads["count"] = max(1, sum(client.nthreads().values()))
+                present = sum(client.nthreads().values())
+                threads["count"] = max(1, present)
                 threads["checked"] = time.monotonic()
+                threads["none_since"] = (threads["none_since"] or threads["checked"]) if not present else None
             return threads["count"]
+
+        def workers_lost() -> bool:
+            """A local cluster without any worker for WORKERLESS_GRACE seconds."""
+            thread_count()
+            since = threads["none_since"]
+            return cluster is not None and since is not None and time.monotonic() - since > WORKERLESS_GRACE
 
         def fill() -> None:
             # one batch per worker thread, no more: Dask counts a worker's death against every
@@ -456,6 +468,15 @@ def _dispatch(tasks: Sequence[RunTask], workers: int | None, scheduler: str | No
             if finished:
                 fill()  # the workers' next batches first, then these results
                 collect(finished)
+            elif workers_lost():
+                text = f"no Dask worker left (the local cluster had none for {WORKERLESS_GRACE:g} s)"
+                for batch in list(in_flight.values()) + [list(waiting), list(alone)]:
+                    for task in batch:
+                        arrived(RunOutcome(key=task.key, status="failed", case=task.case, error=text))
+                client.cancel(list(in_flight))
+                in_flight.clear()
+                waiting.clear()
+                alone.clear()
         if in_flight:  # interrupted: keep what the workers finish before they stop
             try:
                 client.run(_stop, batch_id)

@@ -358,3 +358,44 @@ def test_resume_refuses_another_sweep_in_the_same_place(tmp_path):
     with pytest.raises(ConfigurationError, match="holds another sweep"):
         robocosim.sweep("seed004_scara", cases=["sim1"], grid={"plant.fv": [0.0]}, stop_time=0.1, workers=0, out=out,
                         resume=True)
+
+
+def test_a_local_cluster_that_loses_every_worker_fails_the_rest_instead_of_hanging(ramp_scenario, tmp_path,
+                                                                                   monkeypatch):
+    """The local cluster's workers gone mid-sweep and not coming back (here: scaled to 0):
+    after WORKERLESS_GRACE the runs not done are `failed` rows saying so, and the sweep
+    returns instead of waiting for ever."""
+    import threading
+
+    from cosim import parallel
+
+    monkeypatch.setattr(parallel, "WORKERLESS_GRACE", 2.0)
+    clusters = []
+    original = parallel._client
+
+    def keep_the_cluster(*args, **kwargs):
+        client, cluster = original(*args, **kwargs)
+        clusters.append(cluster)
+        return client, cluster
+
+    monkeypatch.setattr(parallel, "_client", keep_the_cluster)
+    out = tmp_path / "s"
+
+    def lose_the_workers() -> None:
+        deadline = time.monotonic() + 120
+        while _journal_rows(out) < 2 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        clusters[0].scale(0)
+
+    killer = threading.Thread(target=lose_the_workers, daemon=True)
+    killer.start()
+    started = time.monotonic()
+    table = robocosim.sweep(ramp_scenario, grid={"ramp.gain": list(np.linspace(0.5, 1.6, 24))},
+                            assignments=["ramp.pause=0.025"], workers=2, out=out)
+    killer.join(timeout=5)
+    assert time.monotonic() - started < 100
+    assert len(table) == 24
+    lost = table[table["status"] == "failed"]
+    assert len(lost) >= 1 and set(table["status"]) <= {"completed", "failed"}, table[["status", "error"]]
+    assert all(error.startswith("no Dask worker left") for error in lost["error"])
+    assert (table["status"] == "completed").sum() >= 2
