@@ -24,6 +24,9 @@ from cosim.fmu_slave import LazyEvaluation, VariableSpec, check_value_reference_
 
 PRELUDE = """
 import gc, os, random, signal, subprocess, sys, threading, weakref
+# Python's default SIGINT handling even when started from a background job (which passes
+# SIGINT on as ignored, and Python then leaves it ignored): these scripts are about Ctrl-C
+signal.signal(signal.SIGINT, signal.default_int_handler)
 import numpy as np
 from cosim.catalog import get_model
 from cosim.components import FmuCache, FmuComponent
