@@ -28,13 +28,14 @@ from cosim.reporting.papers import OTHER, FigureSpec, TableSpec, group_by_paper
 __all__ = ["build_report", "report_context", "render", "load_result_sets", "Row", "claim_rows", "figure_rows",
            "fidelity_sections", "fidelity_doc", "slug", "FIDELITY_DOC"]
 
-#: docs/fidelity.md of the checkout robocosim runs from (absent in a plain install: then the
-#: one under the working directory, a checkout's, if there is one; see :func:`fidelity_doc`)
-FIDELITY_DOC = Path(__file__).resolve().parents[2] / "docs" / "fidelity.md"
+#: docs/fidelity.md, shipped with the package: in a checkout ``cosim/reporting/fidelity.md`` is a
+#: symbolic link to it, which the wheel turns into a copy (package data), so a plain install
+#: embeds and links the same text
+FIDELITY_DOC = Path(__file__).with_name("fidelity.md")
 
 
 def fidelity_doc() -> Path:
-    """docs/fidelity.md to embed in the report: the checkout's, else the working directory's."""
+    """docs/fidelity.md to embed in the report: the package's copy, else the working directory's."""
     for candidate in (FIDELITY_DOC, Path.cwd() / "docs" / "fidelity.md"):
         if candidate.is_file():
             return candidate
@@ -271,7 +272,7 @@ def environment_context(sets: list[ResultSet], run_info: dict[str, Any] | None) 
 
 def fidelity_sections(path: Path = FIDELITY_DOC) -> list[dict[str, Any]]:
     """docs/fidelity.md split at its headings: ``{"anchor", "level", "heading", "text"}`` each,
-    the anchor as GitHub makes it (``[]`` if the file is not there, as in a plain install)."""
+    the anchor as GitHub makes it (``[]`` if the file is not there)."""
     if not path.is_file():
         return []
     sections: list[dict[str, Any]] = []
