@@ -55,7 +55,7 @@ import numpy as np
 from pythonfmu3 import Fmi3SlaveBase, Fmi3Status, ModelExchange
 from pythonfmu3.cosimulation import CoSimulation
 
-from cosim.fmu_slave import VariableSpec, _release_pythonfmu_state, variable_layout
+from cosim.fmu_slave import VariableSpec, _demote_resources_path, _release_pythonfmu_state, variable_layout
 from plant_models.base import Plant
 
 __all__ = ["StateSpec", "Fmi3Layout", "fmi3_layout", "derivative_unit", "FMI3_TYPES",
@@ -266,6 +266,7 @@ class ModelSlave(Fmi3SlaveBase, CoSimulation):
         # after free (docs/architecture.md, pythonfmu3 defects): the same work-around
         _release_pythonfmu_state(kwargs.get("resources"), type(self).__name__, "x86_64-linux",
                                  "fmi3InstantiateCoSimulation")
+        _demote_resources_path(kwargs.get("resources"))
         cls = self.model_class
         self.description = cls.description
         layout = fmi3_layout(cls)

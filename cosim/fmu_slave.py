@@ -238,6 +238,29 @@ def _loaded_library(resources: str, identifier: str, platform: str = "linux64") 
         return None
 
 
+def _demote_resources_path(resources: str | None) -> None:
+    """Move this FMU's resources folder from the front of ``sys.path`` to its end.
+
+    pythonfmu (and pythonfmu3) put it first, so that the FMU's script and packages import.
+    Once they have, first place is harmful: the folder holds a partial copy of ``cosim``
+    (the adapter only), and every process this one starts with ``multiprocessing``'s spawn
+    (Dask's workers among them) inherits ``sys.path`` and would import that copy instead of
+    the installed robocosim ("No module named 'cosim.parallel'": the workers died at once).
+    At the end it still serves the FMU's own later imports where nothing else provides them.
+    """
+    import os
+
+    if not resources:
+        return
+    target = os.path.realpath(resources)
+    entries = [p for p in sys.path if p and os.path.realpath(p) == target]
+    if not entries:
+        return
+    for entry in entries:
+        sys.path.remove(entry)
+    sys.path.append(entries[0])
+
+
 def _python_started_by_pythonfmu() -> bool:
     """Whether this interpreter was started by pythonfmu's library for a non-Python host.
 
@@ -427,6 +450,7 @@ class ModelSlave(Fmi2Slave):
         self._spare_taken = False
         self._queue_refs_healthy = 0
         _release_pythonfmu_state(self.resources, type(self).__name__)
+        _demote_resources_path(self.resources)
 
     def to_xml(self, model_options: dict[str, str] = dict()) -> Any:  # noqa: B006 -- pythonfmu's signature
         """pythonfmu's modelDescription (only used while building; ``cosim.export`` writes the real one)."""

@@ -436,3 +436,25 @@ def test_the_fmu_cache_extracts_an_fmu_rebuilt_at_the_same_path_afresh(fmu_dir, 
         assert (first.modelName, second.modelName) == ("robocosim_mass_spring_damper_3", "robocosim_scara")
     finally:
         cache.cleanup()
+
+
+def test_an_fmu_loaded_in_process_leaves_no_resources_folder_ahead_on_sys_path(fmu_dir):
+    """pythonfmu puts the FMU's resources folder (a partial copy of ``cosim``) first on
+    ``sys.path``; left there, processes spawned later (Dask's workers) imported that copy
+    and died ("No module named 'cosim.parallel'"). After a run the adapter has moved it to
+    the end: ahead of the last entry there is no FMU resources folder."""
+    import sys
+    from pathlib import Path
+
+    from cosim.master import simulate
+    from cosim.scenario import load_scenario
+
+    system = load_scenario("seed004_scara", cases=["sim1"], stop_time=0.01).cases["sim1"].system
+    before = list(sys.path)
+    recording = simulate(system, backend="fmu", fmu_dir=fmu_dir)
+    assert recording.completed, recording.error
+    added = [p for p in sys.path if p not in before]
+    resources = [p for p in sys.path if p and Path(p).name == "resources" and (Path(p).parent / "modelDescription.xml").exists()]
+    assert added, "the FMUs added nothing to sys.path: the check below would prove nothing"
+    assert sys.path[-len(added):] == added  # everything the FMUs added is at the end ...
+    assert set(resources) <= set(added) or all(sys.path.index(r) >= len(before) for r in resources)
