@@ -440,21 +440,30 @@ def test_the_fmu_cache_extracts_an_fmu_rebuilt_at_the_same_path_afresh(fmu_dir, 
 
 def test_an_fmu_loaded_in_process_leaves_no_resources_folder_ahead_on_sys_path(fmu_dir):
     """pythonfmu puts the FMU's resources folder (a partial copy of ``cosim``) first on
-    ``sys.path``; left there, processes spawned later (Dask's workers) imported that copy
-    and died ("No module named 'cosim.parallel'"). After a run the adapter has moved it to
-    the end: ahead of the last entry there is no FMU resources folder."""
+    ``sys.path``; left there, processes spawned later (Dask's workers, which inherit
+    ``sys.path``) imported that copy and died ("No module named 'cosim.parallel'"). After a
+    run, ``cosim`` found along ``sys.path`` -- what a spawned process imports -- is still
+    the package this process runs."""
     import sys
+    from importlib.machinery import PathFinder
     from pathlib import Path
 
+    import cosim
     from cosim.master import simulate
     from cosim.scenario import load_scenario
 
+    from cosim.components import FmuCache
+
     system = load_scenario("seed004_scara", cases=["sim1"], stop_time=0.01).cases["sim1"].system
     before = list(sys.path)
-    recording = simulate(system, backend="fmu", fmu_dir=fmu_dir)
-    assert recording.completed, recording.error
-    added = [p for p in sys.path if p not in before]
-    resources = [p for p in sys.path if p and Path(p).name == "resources" and (Path(p).parent / "modelDescription.xml").exists()]
-    assert added, "the FMUs added nothing to sys.path: the check below would prove nothing"
-    assert sys.path[-len(added):] == added  # everything the FMUs added is at the end ...
-    assert set(resources) <= set(added) or all(sys.path.index(r) >= len(before) for r in resources)
+    cache = FmuCache()  # kept, as a sweep worker's or a notebook's is: the extracted FMUs stay
+    try:
+        recording = simulate(system, backend="fmu", fmu_dir=fmu_dir, cache=cache)
+        assert recording.completed, recording.error
+        copies = [p for p in sys.path if p not in before and (Path(p) / "cosim" / "fmu_slave.py").is_file()]
+        assert copies, "the FMUs added no copy of cosim to sys.path: the check below would prove nothing"
+        found = PathFinder.find_spec("cosim", sys.path)
+        ours = Path(cosim.__file__).resolve().parent
+        assert found is None or Path(found.origin).resolve().parent == ours, (found, sys.path[:5])
+    finally:
+        cache.cleanup()
