@@ -21,7 +21,8 @@ SHORT = {
 }
 
 
-def _number(value: Any) -> str:
+def format_number(value: Any) -> str:
+    """A metric value as the tables print it (4 significant digits, ``-`` if not finite)."""
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "-"
     value = float(value)
@@ -47,7 +48,7 @@ def _case_table(results: ResultSet, case: str) -> pd.DataFrame:
     for metric in columns:
         cells = []
         for signal in metrics.index:
-            ours = _number(metrics.at[signal, metric])
+            ours = format_number(metrics.at[signal, metric])
             raw = paper.get(signal, {}).get(metric, paper.get("*", {}).get(metric))
             if raw is None:
                 cells.append(ours)

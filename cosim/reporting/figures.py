@@ -85,16 +85,23 @@ def _same_as_earlier(drawn: list[tuple[str, list[TrackedSignal]]], labels: dict[
     return out
 
 
+def _cases_to_draw(results: ResultSet, cases: Sequence[str], labels: dict[str, str]
+                   ) -> tuple[list[tuple[str, Any]], dict[str, str]]:
+    """The cases of ``cases`` that have a time series, with their signals, and their legend
+    labels (a case whose traces equal an earlier one's says so)."""
+    drawn = [(case, case_signals(results, case)) for case in cases if case in results.results]
+    drawn = [(case, signals) for case, signals in drawn if signals]
+    return drawn, (_same_as_earlier(drawn, labels) if drawn else labels)
+
+
 def error_figure(results: ResultSet, cases: Sequence[str], labels: dict[str, str]) -> str | None:
     """Tracking error ``r - y`` of each signal, one panel per signal, one line per case; the
     paper's bounds on ``max |e|`` dashed black (``< x``: the band ``±x``; ``> x``: the level ``x``).
 
     Returns a PNG data URI, or None when no case has a time series."""
-    drawn = [(case, case_signals(results, case)) for case in cases if case in results.results]
-    drawn = [(case, signals) for case, signals in drawn if signals]
+    drawn, labels = _cases_to_draw(results, cases, labels)
     if not drawn:
         return None
-    labels = _same_as_earlier(drawn, labels)
     n_signals = max(len(s) for _, s in drawn)
     fig, axes = _axes(n_signals, 2.6)
     bounds: set[tuple[int, float]] = set()
@@ -124,11 +131,9 @@ def step_figure(results: ResultSet, cases: Sequence[str], labels: dict[str, str]
     """Step responses in % of the step, one panel per signal, one line per case, with the
     paper's overshoot (dashed level ``100 + x``), rise time (dotted, from our 10 % crossing)
     and steady-state error (dotted ``100 ± x`` band, in % of the step) where it states them."""
-    drawn = [(case, case_signals(results, case)) for case in cases if case in results.results]
-    drawn = [(case, signals) for case, signals in drawn if signals]
+    drawn, labels = _cases_to_draw(results, cases, labels)
     if not drawn:
         return None
-    labels = _same_as_earlier(drawn, labels)
     n_signals = max(len(s) for _, s in drawn)
     fig, axes = _axes(n_signals, 2.5)
     settled: dict[int, list[tuple[np.ndarray, np.ndarray, str]]] = {}

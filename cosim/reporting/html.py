@@ -20,7 +20,7 @@ from typing import Any, Iterable
 
 from cosim.claims import Claim, evaluate_claims
 from cosim.errors import ResultError
-from cosim.report import SHORT
+from cosim.report import SHORT, format_number
 from cosim.results import PaperFigure, ResultSet, load_result
 from cosim.reporting import figures
 from cosim.reporting.papers import OTHER, FigureSpec, TableSpec, group_by_paper
@@ -54,18 +54,6 @@ THESIS_NAMES = {"mean_error": "m", "mean_abs_error": "|m|", "rms_error": "σ (RM
 #: metrics in the unit of their signal (the others carry their own: %, s, the control's unit)
 IN_SIGNAL_UNITS = frozenset({"steady_state_error", "steady_state_std", "rms_error", "max_abs_error",
                              "mean_error", "mean_abs_error"})
-
-
-def number(value: Any) -> str:
-    """A metric value as the tables print it (4 significant digits, ``-`` if not finite)."""
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "-"
-    value = float(value)
-    if value == 0:
-        return "0"
-    if 1e-3 <= abs(value) < 1e5:
-        return f"{value:.4g}"
-    return f"{value:.3e}"
 
 
 def slug(heading: str) -> str:
@@ -157,7 +145,7 @@ def figure_rows(results: ResultSet, paper: str) -> list[Row]:
                     rows.append(Row(
                         paper=paper, scenario=results.scenario, kind="figure", where=_where(results, case, figure.where),
                         text=f"{case}: {signal}, {name}" + (f" [{unit}]" if unit and metric in IN_SIGNAL_UNITS else ""),
-                        detail=titles.get(case, case), paper_value=figure.text, ours=number(ours), verdict=verdict,
+                        detail=titles.get(case, case), paper_value=figure.text, ours=format_number(ours), verdict=verdict,
                         ratio=ratio, reason=figure.reason, fidelity=figure.fidelity, case=case, signal=signal,
                         metric=metric))
     return rows
@@ -170,7 +158,7 @@ def _cell(results: ResultSet, case: str, signal: str, metric: str) -> dict[str, 
     ours = float(result.metrics.at[signal, metric]) if result is not None and signal in result.metrics.index else math.nan
     figures_of_case = results.metadata.get("paper", {}).get(case, {})
     raw = figures_of_case.get(signal, {}).get(metric, figures_of_case.get("*", {}).get(metric))
-    cell = {"ours": number(ours), "paper": "", "verdict": ""}
+    cell = {"ours": format_number(ours), "paper": "", "verdict": ""}
     if raw is not None:
         figure = PaperFigure.parse(raw)
         verdict = figure.verdict(ours)
@@ -387,7 +375,7 @@ def render(context: dict[str, Any]) -> str:
     environment = jinja2.Environment(loader=jinja2.PackageLoader("cosim", "templates"),
                                      autoescape=jinja2.select_autoescape(["html", "j2"]),
                                      undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True)
-    environment.filters["number"] = number
+    environment.filters["number"] = format_number
     return environment.get_template("report.html.j2").render(**context)
 
 
