@@ -447,6 +447,8 @@ class ModelSlave(Fmi2Slave):
         self._all_inputs: list[int] | None = None
         self._all_outputs: list[int] | None = None
         self._inputs_view: Any = None
+        self._some_inputs: list[int] | None = None  # a subset of the inputs set before, and where
+        self._some_index: slice | np.ndarray | None = None
         self._spare_taken = False
         self._queue_refs_healthy = 0
         _release_pythonfmu_state(self.resources, type(self).__name__)
@@ -546,6 +548,7 @@ class ModelSlave(Fmi2Slave):
             self._real[: self._n_inputs] = self._lazy.model.u
             self._time = self._lazy.time
         self._lazy = lazy
+        self._some_inputs = self._some_index = None
         if lazy is None:
             self._all_inputs = self._all_outputs = self._inputs_view = None
             return
@@ -581,6 +584,9 @@ class ModelSlave(Fmi2Slave):
         try:
             if vrs == self._all_inputs:
                 self._inputs_view[:] = values
+                self._lazy.inputs_changed()
+            elif vrs == self._some_inputs:  # the connected inputs when not all are
+                self._lazy.model.u[self._some_index] = values
                 self._lazy.inputs_changed()
             else:
                 self._write(vrs, values)
@@ -640,6 +646,12 @@ class ModelSlave(Fmi2Slave):
                 self._others[vr] = value
         if inputs_changed:
             self._lazy.inputs_changed()
+            if all(self._specs[vr].role == "input" and self._specs[vr].type == "Real" for vr in vrs):
+                # a master sets the same inputs every step: next time in one assignment
+                first = vrs[0]
+                contiguous = list(vrs) == list(range(first, first + len(vrs)))
+                self._some_index = slice(first, first + len(vrs)) if contiguous else np.array(vrs)
+                self._some_inputs = list(vrs)
 
     def _read(self, vr: int) -> Any:
         if self._failure is not None and self._specs[vr].role in ("output", "text"):

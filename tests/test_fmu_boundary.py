@@ -375,6 +375,47 @@ def test_lazy_evaluation_rule(feedthrough):
     assert model.calls == [("evaluate", 0.5), ("advance", 0.5)]
 
 
+def test_inputs_set_again_in_one_assignment_land_where_the_general_path_puts_them(tmp_path):
+    """The adapter remembers the inputs a master set last (a subset: the plant's ``tau``
+    without its ``tau_dist``) and sets them next time in one assignment; whatever the
+    sequence of subsets, contiguous or not, the model sees what element-wise writes give,
+    a feedthrough model's outputs go stale, and an output in the list is still refused."""
+    from cosim.fmu_slave import ModelSlave
+
+    def slave(model: str) -> ModelSlave:
+        cls = type(f"robocosim_{model}", (ModelSlave,), {"model_class": get_model(model)})
+        instance = cls(instance_name="s", resources=str(tmp_path))
+        instance.setup_experiment(0.0)
+        instance.enter_initialization_mode()
+        instance.exit_initialization_mode()
+        return instance
+
+    rng = np.random.default_rng(3)
+    plant = slave("scara")
+    expected = plant._lazy.model.u.copy()
+    subsets = [[0, 1, 2], [0, 2], [3, 4, 5], [1, 2, 3], [0, 1, 2, 3, 4, 5], [5, 1]]
+    for _ in range(60):
+        vrs = subsets[rng.integers(len(subsets))]
+        values = rng.normal(size=len(vrs)).tolist()
+        plant.set_real(list(vrs), values)
+        expected[vrs] = values
+        assert plant._lazy.model.u.tolist() == expected.tolist()
+    assert plant._some_inputs is not None  # the remembered subset was used along the way
+    plant.set_real([0, 6], [1.0, 2.0])  # q[1] is an output: refused, contained, nothing remembered
+    assert plant._failure and "cannot be set" in plant._failure and plant._some_inputs != [0, 6]
+
+    controller = slave("scara_pid")  # feedthrough: new inputs make its outputs stale
+    n_in = controller._n_inputs
+    first = controller.get_real(controller._all_outputs)
+    for _ in range(2):  # the second time through the remembered subset
+        controller.set_real([0, 1], [0.3, -0.2])
+        controller.get_real(controller._all_outputs)
+    moved = controller.get_real(controller._all_outputs)
+    controller.set_real([0, 1], [0.0, 0.0])
+    assert controller.get_real(controller._all_outputs) == first != moved
+    assert controller._some_inputs == [0, 1] and n_in > 2
+
+
 def test_fmu_and_native_evaluate_equally_often(fmu_dir, monkeypatch):
     """Both backends follow the one rule: the same evaluate/advance calls at the same times
     (the FMU, loaded in this process, runs the host's model class)."""
