@@ -139,6 +139,20 @@ def test_divergence_stops_naming_variable_and_time_and_keeps_what_was_recorded(b
     assert stopped == pytest.approx(rec.time[-1] + system.step)
 
 
+def test_large_finite_values_are_not_taken_for_a_divergence():
+    """The per-step check (the row's dot product with itself, then a look at each value
+    only if that overflows) lets values whose squares overflow pass, and still stops a run
+    whose plant then leaves the range of floats."""
+    for level, completes in ((1e200, True), (1e300, True), (1.7e308, False)):
+        system = linear_step_system(stop=0.05, force=level)
+        rec = simulate(system, backend="native")
+        assert rec.completed is completes, rec.error
+        if completes:
+            assert np.isfinite(rec.values).all() and rec.values.max() == level
+        else:
+            assert "non-finite value (nan) in plant." in rec.error and 1 <= len(rec.time) < system.steps
+
+
 def test_model_error_inside_an_fmu_is_reported_and_every_instance_closed(fmu_dir, monkeypatch):
     closed = []
     original = FmuComponent.close
