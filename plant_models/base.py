@@ -416,6 +416,8 @@ class Plant(Model):
         self._output_slices = [
             (self.output[port.name], offsets[port.name]) for port in self.outputs if port.name in offsets
         ]
+        # the common case, outputs = the whole state in order, is one copy
+        self._outputs_are_state = [(p.name, p.size) for p in self.outputs] == [(p.name, p.size) for p in self.states]
 
     def reset(self, t0: float) -> None:
         self.x = np.array(self.initial_state(), dtype=float)
@@ -433,6 +435,9 @@ class Plant(Model):
         raise NotImplementedError
 
     def evaluate(self, t: float) -> None:
+        if self._outputs_are_state:
+            self.y[:] = self.x
+            return
         for view, segment in self._output_slices:
             view[:] = self.x[segment]
 

@@ -74,8 +74,6 @@ class Scara(Plant):
         self._c = (p.m2 / 3 + p.m3) * p.l2**2 + p.I2 + p.I3
         self._g3 = -p.g * p.m3
         self._fv = p.fv.tolist()
-        self._tau = self.input["tau"]
-        self._tau_dist = self.input["tau_dist"]
 
     def initial_state(self) -> np.ndarray:
         return np.concatenate([self.p.q0, self.p.qd0])
@@ -165,8 +163,7 @@ class Scara(Plant):
 
     def derivatives(self, t: float, x: Sequence[float]) -> list[float]:
         q1, q2, q3, w1, w2, w3 = x
-        tau1, tau2, tau3 = self._tau.tolist()
-        dist1, dist2, dist3 = self._tau_dist.tolist()
+        tau1, tau2, tau3, dist1, dist2, dist3 = self.u.tolist()  # inputs: tau, then tau_dist
         qdd = self.joint_acceleration((q1, q2, q3), (w1, w2, w3),
                                       (tau1 + dist1, tau2 + dist2, tau3 + dist3))
         return [w1, w2, w3, *qdd]
