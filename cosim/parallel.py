@@ -65,6 +65,11 @@ STOP_GRACE = 5.0
 # worker within seconds): its runs are failed instead of waited for. Not for --scheduler,
 # where an adaptive deployment may legitimately have no worker until it scales up.
 WORKERLESS_GRACE = 60.0
+#: an external scheduler (--scheduler) with no worker for this long: a warning that the runs
+#: wait for one (they are not failed: an adaptive deployment may be scaling up)
+WORKERLESS_NOTICE = 10.0
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -395,7 +400,7 @@ def _dispatch(tasks: Sequence[RunTask], workers: int | None, scheduler: str | No
         in_flight: dict[Any, list[RunTask]] = {}
         walls: collections.deque[float] = collections.deque(maxlen=64)
         done: queue.SimpleQueue[Any] = queue.SimpleQueue()  # futures, put by Dask's thread as they finish
-        threads = {"count": 0, "checked": -math.inf, "none_since": None}
+        threads = {"count": 0, "checked": -math.inf, "none_since": None, "noticed": False}
 
         def thread_count() -> int:
             if time.monotonic() - threads["checked"] > 1.0:
@@ -405,11 +410,11 @@ def _dispatch(tasks: Sequence[RunTask], workers: int | None, scheduler: str | No
                 threads["none_since"] = (threads["none_since"] or threads["checked"]) if not present else None
             return threads["count"]
 
-        def workers_lost() -> bool:
-            """A local cluster without any worker for WORKERLESS_GRACE seconds."""
+        def workerless_for() -> float:
+            """Seconds since the scheduler last had a worker (0 while it has one)."""
             thread_count()
             since = threads["none_since"]
-            return cluster is not None and since is not None and time.monotonic() - since > WORKERLESS_GRACE
+            return 0.0 if since is None else time.monotonic() - since
 
         def fill() -> None:
             # one batch per worker thread, no more: Dask counts a worker's death against every
@@ -468,7 +473,12 @@ def _dispatch(tasks: Sequence[RunTask], workers: int | None, scheduler: str | No
             if finished:
                 fill()  # the workers' next batches first, then these results
                 collect(finished)
-            elif workers_lost():
+            elif cluster is None:  # an external scheduler: wait for workers, and say so once
+                if not threads["noticed"] and workerless_for() > WORKERLESS_NOTICE:
+                    threads["noticed"] = True
+                    log.warning("no Dask worker at %s for %g s: the runs wait for one (Ctrl-C stops them; "
+                                "finished runs are kept)", scheduler, WORKERLESS_NOTICE)
+            elif workerless_for() > WORKERLESS_GRACE:
                 text = f"no Dask worker left (the local cluster had none for {WORKERLESS_GRACE:g} s)"
                 for batch in list(in_flight.values()) + [list(waiting), list(alone)]:
                     for task in batch:

@@ -399,3 +399,38 @@ def test_a_local_cluster_that_loses_every_worker_fails_the_rest_instead_of_hangi
     assert len(lost) >= 1 and set(table["status"]) <= {"completed", "failed"}, table[["status", "error"]]
     assert all(error.startswith("no Dask worker left") for error in lost["error"])
     assert (table["status"] == "completed").sum() >= 2
+
+
+def test_an_external_scheduler_without_workers_is_waited_for_with_a_warning(ramp_scenario, tmp_path,
+                                                                          monkeypatch, caplog):
+    """--scheduler with no worker yet (an adaptive deployment scaling up): the sweep warns
+    once that its runs wait, fails nothing, and completes every run when a worker joins."""
+    import logging
+    import threading
+
+    from dask.distributed import LocalCluster
+
+    from cosim import parallel
+
+    monkeypatch.setattr(parallel, "WORKERLESS_NOTICE", 0.5)
+    cluster = LocalCluster(n_workers=0, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=40)
+    try:
+        def join_later() -> None:
+            deadline = time.monotonic() + 60
+            while not any("no Dask worker at" in r.getMessage() for r in caplog.records) \
+                    and time.monotonic() < deadline:
+                time.sleep(0.05)
+            cluster.scale(1)
+
+        joiner = threading.Thread(target=join_later, daemon=True)
+        joiner.start()
+        with caplog.at_level(logging.WARNING, logger="cosim.parallel"):
+            table = robocosim.sweep(ramp_scenario, grid={"ramp.gain": [0.5, 1.0, 1.5]},
+                                    scheduler=cluster.scheduler_address, out=tmp_path / "s")
+        joiner.join(timeout=5)
+    finally:
+        cluster.close(timeout=10)
+    notices = [r.getMessage() for r in caplog.records if "no Dask worker at" in r.getMessage()]
+    assert len(notices) == 1 and cluster.scheduler_address in notices[0] and "wait" in notices[0]
+    assert list(table["status"]) == ["completed"] * 3, table[["status", "error"]]
