@@ -7,6 +7,7 @@ Rerun (from the root of a robocosim checkout, with its virtual environment)::
     python benchmarks/bench_models.py --before /tmp/perf-before   # an existing copy of the old tree
     python benchmarks/bench_models.py --breakdown        # per-model time per step, this tree only
     python benchmarks/bench_models.py --before-rev f59432c --fmu   # the FMU backend too
+    python benchmarks/bench_models.py --before-rev 89c8dd8 --fmu --reps 7 --cases "seed004 sim1"
 
 The "before" tree is extracted with ``git archive <rev>`` into a temporary directory. Each
 measurement runs in a child process that imports either that tree (first on ``PYTHONPATH``)
@@ -30,8 +31,8 @@ engine on the 13 x 13 table of ``bench_fuzzy.py`` (random labels): one input pai
 of 3, a batch of 3 with one shared numeric consequent table, a batch of 3 with one table per
 pair and the activations returned (the self-learning FLC's call). With ``--fmu``, also
 each case on the FMU backend (``simulate(system, backend="fmu")``, the FMUs built by the
-measured tree's own code), as the marginal CPU time per step between a short and a long run,
-so that loading and instantiating the FMUs cancel.
+measured tree's own code), as the CPU time per step from a quarter of the run to its end,
+noted by an observer, so that loading and instantiating the FMUs are left out.
 """
 from __future__ import annotations
 
@@ -149,30 +150,50 @@ def breakdown() -> None:
             print(f"  {key:18s} {seconds / steps * 1e6:7.1f} us/step")
 
 
+class _StepClock:
+    """An observer that notes the CPU time at two communication points of a run, so that
+    the steps between them are timed without the loading and instantiation before them."""
+
+    def __init__(self, first: int) -> None:
+        self.first = first
+        self.times: dict[int, float] = {}
+
+    def start(self, columns, points: int) -> None:
+        self.last = points - 1
+
+    def observe(self, k: int, t: float, row) -> None:
+        if k == self.first or k == self.last:
+            self.times[k] = time.process_time()
+
+    def per_step(self) -> float:
+        return (self.times[self.last] - self.times[self.first]) / (self.last - self.first)
+
+
 def fmu_step_cost(scenario: str, case: str, stop_time: float, fmu_dir: Path) -> float:
-    """CPU seconds per step of the FMU backend, FMU loading excluded: the marginal cost
-    between a run of ``stop_time / 4`` and one of ``stop_time`` (best of the internal repeats
-    of each), after a first run that builds the FMUs if they are missing or stale."""
+    """CPU seconds per step of the FMU backend, FMU loading excluded: the CPU time between
+    the communication points at a quarter of the run and at its end, taken by an observer
+    (best of the internal repeats; the observer's own call, about 0.2 us per step, is in
+    both trees' figures), after a first run that builds the FMUs if they are missing or stale."""
     from cosim.master import simulate
 
-    short, long = _system(scenario, case, stop_time / 4), _system(scenario, case, stop_time)
-
-    def run(system) -> None:
-        recording = simulate(system, backend="fmu", fmu_dir=fmu_dir)
+    system = _system(scenario, case, stop_time)
+    best = float("inf")
+    for repeat in range(INTERNAL_REPEATS + 1):
+        clock = _StepClock(system.steps // 4)
+        recording = simulate(system, backend="fmu", fmu_dir=fmu_dir, observers=[clock])
         assert recording.completed, recording.error
-
-    run(short)
-    cost = {}
-    for system in (short, long):
-        cost[system.steps] = best_cpu_time(lambda: run(system), 1)
-    return (cost[long.steps] - cost[short.steps]) / (long.steps - short.steps)
+        if repeat:  # the first run may have built the FMUs
+            best = min(best, clock.per_step())
+    return best
 
 
-def measure_simulations(fmu: bool = False) -> dict[str, float]:
+def measure_simulations(fmu: bool = False, cases: list[str] | None = None) -> dict[str, float]:
     from cosim.master import simulate
 
     results = {}
     for label, (scenario, case, stop_time) in SIMULATION_CASES.items():
+        if cases is not None and label not in cases:
+            continue
         system = _system(scenario, case, stop_time)
 
         def native() -> None:
@@ -222,13 +243,14 @@ def measure_mamdani(count: int = 2000) -> dict[str, float]:
     }
 
 
-def child(fmu: bool) -> None:
-    results = measure_simulations(fmu)
-    results.update(measure_mamdani())
+def child(fmu: bool, cases: list[str] | None = None) -> None:
+    results = measure_simulations(fmu, cases)
+    if cases is None or "mamdani" in cases:
+        results.update(measure_mamdani())
     print(json.dumps(results))
 
 
-def run_child(tree: Path | None, fmu: bool = False) -> dict[str, float]:
+def run_child(tree: Path | None, fmu: bool = False, cases: list[str] | None = None) -> dict[str, float]:
     """Measurements of a child process importing ``tree`` (None: this checkout); with ``fmu``
     also the FMU backend, its FMUs built by that tree's own code into ``fmus-bench/`` of it."""
     env = dict(os.environ)
@@ -237,6 +259,8 @@ def run_child(tree: Path | None, fmu: bool = False) -> dict[str, float]:
         env["PYTHONPATH"] = str(tree) + os.pathsep + env.get("PYTHONPATH", "")
     cwd = tree if tree is not None else Path(__file__).resolve().parent.parent
     command = [sys.executable, str(Path(__file__).resolve()), "--child"] + (["--fmu"] if fmu else [])
+    if cases is not None:
+        command += ["--cases", *cases]
     out = subprocess.run(command, env=env, cwd=cwd,
                          check=True, capture_output=True, text=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -255,11 +279,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--breakdown", action="store_true",
                         help="only: time per step of each model in the bare loop (this tree)")
     parser.add_argument("--fmu", action="store_true",
-                        help="also the FMU backend (marginal CPU time per step, FMU loading excluded)")
+                        help="also the FMU backend (CPU time per step, FMU loading excluded)")
+    parser.add_argument("--cases", nargs="+", metavar="CASE",
+                        help=f"only these: {', '.join(repr(c) for c in SIMULATION_CASES)} or 'mamdani'")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    unknown = set(args.cases or ()) - set(SIMULATION_CASES) - {"mamdani"}
+    if unknown:
+        parser.error(f"unknown case(s) {', '.join(sorted(unknown))}; valid: "
+                     f"{', '.join(repr(c) for c in SIMULATION_CASES)}, 'mamdani'")
     if args.child:
-        child(args.fmu)
+        child(args.fmu, args.cases)
         return 0
     if args.breakdown:
         breakdown()
@@ -277,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
         best: dict[str, dict[str, float]] = {"before": {}, "after": {}}
         for _ in range(args.reps):
             for which, tree in (("before", before_tree), ("after", None)):
-                for case, value in run_child(tree, args.fmu).items():
+                for case, value in run_child(tree, args.fmu, args.cases).items():
                     best[which][case] = min(value, best[which].get(case, float("inf")))
     print(f"before: {label}   after: {repo} (working tree)   best of {args.reps} alternating runs, "
           f"CPU time")
