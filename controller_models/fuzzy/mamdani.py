@@ -213,8 +213,10 @@ class Mamdani:
                     f"Mamdani: centres must have shape {self.shape} (one table) or "
                     f"{batch_shape + self.shape} (one table per input pair), got {centres.shape}")
             sets = self.consequent_shape(self.y - rule_centres[:, None])
-        # max over each pair's rules of min(activation, consequent set), then the centre of area
-        clipped = np.minimum(np.array(weights).reshape(pairs, width, 1), sets.reshape(pairs, width, -1))
+        # max over each pair's rules of min(activation, consequent set), then the centre of
+        # area; ``sets`` is a fresh (rules, resolution) array, clipped in place
+        np.minimum(sets, np.array(weights)[:, None], out=sets)
+        clipped = sets.reshape(pairs, width, -1)
         aggregate = clipped[:, 0] if width == 1 else np.maximum.reduce(clipped, axis=1)
         u = [moment / area if area > 0.0 else self._fallback
              for area, moment in np.dot(aggregate, self._weights).tolist()]
