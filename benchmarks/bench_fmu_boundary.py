@@ -33,13 +33,13 @@ import json
 import os
 import subprocess
 import sys
-import tarfile
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
+from revisions import ROOT, unpack_revision
+
 SEED004 = ("seed004_scara", "sim1")
 
 
@@ -177,16 +177,6 @@ def _worker(fmu_dir: Path, steps: int) -> None:
 
 # -- orchestration ----------------------------------------------------------------------------
 
-def _unpack(rev: str, target: Path) -> Path:
-    target.mkdir(parents=True, exist_ok=True)
-    archive = target / "code.tar"
-    with archive.open("wb") as out:
-        subprocess.run(["git", "-C", str(ROOT), "archive", rev], stdout=out, check=True)
-    with tarfile.open(archive) as tar:
-        tar.extractall(target / "code", filter="data")
-    return target / "code"
-
-
 def _start_worker(code: Path, fmu_dir: Path, steps: int) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(code), ROBOCOSIM_FMU_DIR=str(fmu_dir))
     worker = subprocess.Popen([sys.executable, "-c",
@@ -210,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory(prefix="bench_fmu_boundary_") as tmp:
         tmp_path = Path(tmp)
-        versions = {args.before: _unpack(args.before, tmp_path / "before"), "this checkout": ROOT}
+        versions = {args.before: unpack_revision(args.before, tmp_path / "before"), "this checkout": ROOT}
         workers = {}
         for label, code in versions.items():
             fmu_dir = tmp_path / f"fmus_{len(workers)}"

@@ -47,6 +47,8 @@ from pathlib import Path
 
 import numpy as np
 
+from revisions import unpack_revision
+
 SIMULATION_CASES = {
     # label: (scenario, case, simulated seconds)
     "seed004 sim1": ("seed004_scara", "sim1", 2.0),
@@ -301,9 +303,7 @@ def main(argv: list[str] | None = None) -> int:
         if before_tree is None:
             rev = args.before_rev or default_before_rev(repo)
             label = rev[:12]
-            archive = subprocess.run(["git", "-C", str(repo), "archive", rev], check=True, capture_output=True)
-            subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
-            before_tree = Path(tmp)
+            before_tree = unpack_revision(rev, Path(tmp), repo)
         best: dict[str, dict[str, float]] = {"before": {}, "after": {}}
         for _ in range(args.reps):
             for which, tree in (("before", before_tree), ("after", None)):

@@ -32,11 +32,11 @@ import random
 import signal
 import subprocess
 import sys
-import tarfile
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from revisions import ROOT, unpack_revision
+
 KINDS = ("plain", "plot", "fail", "interrupt", "fmpy", "ecos")
 # interrupt: 130 (the CLI's "interrupted" exit), 0 (the run was over first) or -SIGINT (the
 # signal came while Python was still importing cosim.cli, before any robocosim code ran:
@@ -50,16 +50,6 @@ for path in ensure_fmus(["joint_reference_3", "scara_computed_torque", "scara"])
     simulate_fmu(str(path), stop_time=0.05, step_size=1e-3)
 """
 CRASH_CODES = {134, 139}
-
-
-def _unpack(rev: str, target: Path) -> Path:
-    target.mkdir(parents=True, exist_ok=True)
-    archive = target / "code.tar"
-    with archive.open("wb") as out:
-        subprocess.run(["git", "-C", str(ROOT), "archive", rev], stdout=out, check=True)
-    with tarfile.open(archive) as tar:
-        tar.extractall(target / "code", filter="data")
-    return target / "code"
 
 
 def _ecos_command(code: Path, tmp: Path, env: dict[str, str]) -> tuple[list[str], dict[str, str]]:
@@ -117,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory(prefix="soak_cli_") as tmp:
         tmp_path = Path(tmp)
-        code = _unpack(args.before, tmp_path / "before") if args.before else ROOT
+        code = unpack_revision(args.before, tmp_path / "before") if args.before else ROOT
         env = dict(os.environ, PYTHONPATH=str(code), ROBOCOSIM_FMU_DIR=str(tmp_path / "fmus"))
         subprocess.run(_command("plain", args.scenario, tmp_path / "warm-up"), env=env, check=False,
                        capture_output=True)  # builds the FMUs once
