@@ -55,7 +55,8 @@ import numpy as np
 from pythonfmu3 import Fmi3SlaveBase, Fmi3Status, ModelExchange
 from pythonfmu3.cosimulation import CoSimulation
 
-from cosim.fmu_slave import VariableSpec, _demote_resources_path, _release_pythonfmu_state, variable_layout
+from cosim.fmu_slave import (VariableSpec, _demote_resources_path, _forget_resources_path, _release_pythonfmu_state,
+                              variable_layout)
 from plant_models.base import Plant
 
 __all__ = ["StateSpec", "Fmi3Layout", "fmi3_layout", "derivative_unit", "FMI3_TYPES",
@@ -267,6 +268,7 @@ class ModelSlave(Fmi3SlaveBase, CoSimulation):
         _release_pythonfmu_state(kwargs.get("resources"), type(self).__name__, "x86_64-linux",
                                  "fmi3InstantiateCoSimulation")
         _demote_resources_path(kwargs.get("resources"))
+        self._resources_folder = kwargs.get("resources")
         cls = self.model_class
         self.description = cls.description
         layout = fmi3_layout(cls)
@@ -330,7 +332,7 @@ class ModelSlave(Fmi3SlaveBase, CoSimulation):
 
     @_guarded(_nothing)
     def enter_initialization_mode(self) -> None:
-        pass
+        _forget_resources_path(self._resources_folder)
 
     @_guarded(_nothing)
     def exit_initialization_mode(self) -> None:

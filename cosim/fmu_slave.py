@@ -238,6 +238,16 @@ def _loaded_library(resources: str, identifier: str, platform: str = "linux64") 
         return None
 
 
+def _resources_entries(resources: str | None) -> list[str]:
+    """The ``sys.path`` entries that are this FMU's resources folder."""
+    import os
+
+    if not resources:
+        return []
+    target = os.path.realpath(resources)
+    return [p for p in sys.path if p and os.path.realpath(p) == target]
+
+
 def _demote_resources_path(resources: str | None) -> None:
     """Move this FMU's resources folder from the front of ``sys.path`` to its end.
 
@@ -247,18 +257,36 @@ def _demote_resources_path(resources: str | None) -> None:
     (Dask's workers among them) inherits ``sys.path`` and would import that copy instead of
     the installed robocosim ("No module named 'cosim.parallel'": the workers died at once).
     At the end it still serves the FMU's own later imports where nothing else provides them.
+    (Moved, not removed, here: pythonfmu's builder constructs the slave too, between putting
+    the folder on ``sys.path`` and removing it again; see :func:`_forget_resources_path`.)
+    """
+    entries = _resources_entries(resources)
+    for entry in entries:
+        sys.path.remove(entry)
+    if entries:
+        sys.path.append(entries[0])
+
+
+def _forget_resources_path(resources: str | None) -> None:
+    """Take this FMU's resources folder off ``sys.path`` where the host runs robocosim itself.
+
+    Called when the host starts using the instance (FMI 2.0 ``setupExperiment``, FMI 3.0
+    ``enterInitializationMode``). In a process whose ``cosim`` is not the FMU's copy
+    (robocosim's own master, a script that imported robocosim) the host provides ``cosim``,
+    ``plant_models`` and ``controller_models``, and the folder, even at the end of
+    ``sys.path``, would still shadow a robocosim that only an import hook finds (an editable
+    install) for every process spawned later. Elsewhere (a tool that knows nothing of
+    robocosim) it stays at the end, where :func:`_demote_resources_path` put it.
     """
     import os
 
-    if not resources:
-        return
-    target = os.path.realpath(resources)
-    entries = [p for p in sys.path if p and os.path.realpath(p) == target]
+    entries = _resources_entries(resources)
     if not entries:
         return
-    for entry in entries:
-        sys.path.remove(entry)
-    sys.path.append(entries[0])
+    package = getattr(sys.modules.get("cosim"), "__file__", None) or ""
+    if not os.path.realpath(package).startswith(os.path.realpath(entries[0]) + os.sep):
+        for entry in entries:
+            sys.path.remove(entry)
 
 
 def _python_started_by_pythonfmu() -> bool:
@@ -564,6 +592,7 @@ class ModelSlave(Fmi2Slave):
     def setup_experiment(self, start_time: float, stop_time: float | None = None,
                          tolerance: float | None = None) -> None:
         self._time = float(start_time)
+        _forget_resources_path(self.resources)
 
     @_contained(_nothing)
     def enter_initialization_mode(self) -> None:

@@ -479,12 +479,15 @@ def test_the_fmu_cache_extracts_an_fmu_rebuilt_at_the_same_path_afresh(fmu_dir, 
         cache.cleanup()
 
 
-def test_an_fmu_loaded_in_process_leaves_no_resources_folder_ahead_on_sys_path(fmu_dir):
+@pytest.mark.parametrize("fmi_version", [2, 3])
+def test_an_fmu_loaded_in_process_leaves_no_resources_folder_on_sys_path(fmu_dir, fmi_version):
     """pythonfmu puts the FMU's resources folder (a partial copy of ``cosim``) first on
     ``sys.path``; left there, processes spawned later (Dask's workers, which inherit
-    ``sys.path``) imported that copy and died ("No module named 'cosim.parallel'"). After a
-    run, ``cosim`` found along ``sys.path`` -- what a spawned process imports -- is still
-    the package this process runs."""
+    ``sys.path``) imported that copy and died ("No module named 'cosim.parallel'"); left at
+    the end, it still shadowed a robocosim that only an import hook finds (an editable
+    install). In a process that runs robocosim the adapter takes it off: after a run no
+    FMU's resources folder is on ``sys.path``, and ``cosim`` found along it -- what a
+    spawned process imports -- is the package this process runs, or none."""
     import sys
     from importlib.machinery import PathFinder
     from pathlib import Path
@@ -496,13 +499,15 @@ def test_an_fmu_loaded_in_process_leaves_no_resources_folder_ahead_on_sys_path(f
     from cosim.components import FmuCache
 
     system = load_scenario("seed004_scara", cases=["sim1"], stop_time=0.01).cases["sim1"].system
-    before = list(sys.path)
     cache = FmuCache()  # kept, as a sweep worker's or a notebook's is: the extracted FMUs stay
     try:
-        recording = simulate(system, backend="fmu", fmu_dir=fmu_dir, cache=cache)
+        recording = simulate(system, backend="fmu", fmu_dir=fmu_dir, cache=cache, fmi_version=fmi_version)
         assert recording.completed, recording.error
-        copies = [p for p in sys.path if p not in before and (Path(p) / "cosim" / "fmu_slave.py").is_file()]
-        assert copies, "the FMUs added no copy of cosim to sys.path: the check below would prove nothing"
+        resources = [Path(unzipped).resolve() / "resources" for unzipped, _ in cache._dirs.values()]
+        assert len(resources) == 3 and all((r / "cosim" / "fmu_slave.py").is_file() for r in resources), \
+            "the FMUs carry no copy of cosim: the check below would prove nothing"
+        on_path = {Path(p).resolve() for p in sys.path if p}
+        assert not on_path & set(resources), sys.path
         found = PathFinder.find_spec("cosim", sys.path)
         ours = Path(cosim.__file__).resolve().parent
         assert found is None or Path(found.origin).resolve().parent == ours, (found, sys.path[:5])
