@@ -271,8 +271,9 @@ def _forget_resources_path(resources: str | None) -> None:
     """Take this FMU's resources folder off ``sys.path`` where the host runs robocosim itself.
 
     Called when the host starts using the instance (FMI 2.0 ``setupExperiment``, FMI 3.0
-    ``enterInitializationMode``). In a process whose ``cosim`` is not the FMU's copy
-    (robocosim's own master, a script that imported robocosim) the host provides ``cosim``,
+    ``enterInitializationMode``). In a process whose ``cosim`` is the whole package, not an
+    FMU's adapter-only copy (robocosim's own master, a script that imported robocosim), the
+    host provides ``cosim``,
     ``plant_models`` and ``controller_models``, and the folder, even at the end of
     ``sys.path``, would still shadow a robocosim that only an import hook finds (an editable
     install) for every process spawned later. Elsewhere (a tool that knows nothing of
@@ -283,8 +284,10 @@ def _forget_resources_path(resources: str | None) -> None:
     entries = _resources_entries(resources)
     if not entries:
         return
-    package = getattr(sys.modules.get("cosim"), "__file__", None) or ""
-    if not os.path.realpath(package).startswith(os.path.realpath(entries[0]) + os.sep):
+    # the whole package (it has the master), not the adapter-only copy of this FMU or of
+    # another one loaded first
+    folders = getattr(sys.modules.get("cosim"), "__path__", None) or []
+    if any(os.path.isfile(os.path.join(folder, "master.py")) for folder in folders):
         for entry in entries:
             sys.path.remove(entry)
 
@@ -673,7 +676,7 @@ class ModelSlave(Fmi2Slave):
                     inputs_changed = True
             else:
                 self._others[vr] = value
-        if inputs_changed:
+        if inputs_changed and self._lazy is not None:  # (a parameter in the list drops the model)
             self._lazy.inputs_changed()
             if all(self._specs[vr].role == "input" and self._specs[vr].type == "Real" for vr in vrs):
                 # a master sets the same inputs every step: next time in one assignment

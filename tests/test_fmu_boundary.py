@@ -416,6 +416,65 @@ def test_inputs_set_again_in_one_assignment_land_where_the_general_path_puts_the
     assert controller._some_inputs == [0, 1] and n_in > 2
 
 
+def test_an_input_and_a_parameter_set_together_in_initialization_mode(tmp_path):
+    """A host that reads an output in initialization mode (the model then exists) and sets
+    an input and a parameter in one call: the parameter rebuilds the model, which keeps the
+    input (this failed with "'NoneType' object has no attribute 'inputs_changed'")."""
+    from cosim.fmu_slave import ModelSlave
+
+    cls = type("robocosim_scara", (ModelSlave,), {"model_class": get_model("scara")})
+    plant = cls(instance_name="s", resources=str(tmp_path))
+    plant.setup_experiment(0.0)
+    plant.enter_initialization_mode()
+    m3 = next(spec for spec in plant._specs if spec.name == "m3")
+    outputs = list(range(plant._n_inputs, plant._n_inputs + plant._n_outputs))
+    assert plant.get_real(outputs) == [0.0] * 6
+    plant.set_real([0, m3.value_reference], [1.5, 7.0])
+    plant.exit_initialization_mode()
+    assert plant._failure is None, plant._failure
+    assert plant._lazy.model.p.m3 == 7.0 and plant._lazy.model.u[0] == 1.5
+
+
+def test_in_a_host_without_robocosim_every_fmus_resources_folder_stays_on_sys_path(fmu_dir, tmp_path):
+    """In a plain fmpy process the first FMU's adapter-only copy of ``cosim`` is the one
+    imported; the folders stay (at the end of ``sys.path``) for the FMUs' own later imports,
+    the second FMU's as well as the first's, in FMI 2.0 and 3.0."""
+    script = textwrap.dedent(f"""
+        import os, sys
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi3 import FMU3Slave
+        from cosim.export import ensure_fmus
+        sys.modules.pop("cosim.export"); sys.modules.pop("cosim")  # built; now a host without it
+        for name in [n for n in sys.modules if n.startswith(("cosim.", "plant_models", "controller_models"))]:
+            sys.modules.pop(name)
+        version = int(sys.argv[1])
+        folders = []
+        for model in ("scara", "scara_pid"):
+            path = str(ensure_paths[model])
+            description = read_model_description(path)
+            unzipped = extract(path)
+            slave = (FMU3Slave if version == 3 else FMU2Slave)(
+                guid=description.guid, unzipDirectory=unzipped,
+                modelIdentifier=description.coSimulation.modelIdentifier, instanceName=model)
+            slave.instantiate()
+            if version == 2:
+                slave.setupExperiment(startTime=0.0)
+            slave.enterInitializationMode()
+            slave.exitInitializationMode()
+            folders.append(os.path.realpath(os.path.join(unzipped, "resources")))
+        print(sys.modules["cosim"].__file__.startswith(folders[0]),
+              *[any(p and os.path.realpath(p) == f for p in sys.path) for f in folders])
+    """)
+    for version in (2, 3):
+        prelude = (f"from cosim.export import ensure_fmus\n"
+                   f"ensure_paths = ensure_fmus(['scara', 'scara_pid'], {str(fmu_dir)!r}, fmi_version={version})\n")
+        finished = subprocess.run([sys.executable, "-c", prelude + script, str(version)], capture_output=True,
+                                  text=True, timeout=240, cwd=tmp_path)
+        assert finished.returncode == 0, finished.stderr[-3000:]
+        assert finished.stdout.split() == ["True", "True", "True"], (version, finished.stdout)
+
+
 def test_fmu_and_native_evaluate_equally_often(fmu_dir, monkeypatch):
     """Both backends follow the one rule: the same evaluate/advance calls at the same times
     (the FMU, loaded in this process, runs the host's model class)."""
