@@ -378,8 +378,8 @@ def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, pro
                     error = f"interrupted by {interrupts.SIGNAL_NAMES[interrupts.pending()]} at t = {t:.6g} s"
                     break
                 row = algorithm.exchange(initial=k == 0)
-                # row @ row is finite exactly when every value is, or overflows (then look)
-                if not math.isfinite(row @ row) and not np.isfinite(row).all():
+                # row . row is finite exactly when every value is, or overflows (then look)
+                if not math.isfinite(row.dot(row)) and not np.isfinite(row).all():
                     bad = int(np.flatnonzero(~np.isfinite(row))[0])
                     owner = algorithm.columns[bad].split(".", 1)[0]
                     reason = next((c.diagnostic() for c in components if c.name == owner), "")
