@@ -273,10 +273,9 @@ def _forget_resources_path(resources: str | None) -> None:
     Called when the host starts using the instance (FMI 2.0 ``setupExperiment``, FMI 3.0
     ``enterInitializationMode``). In a process whose ``cosim`` is the whole package, not an
     FMU's adapter-only copy (robocosim's own master, a script that imported robocosim), the
-    host provides ``cosim``,
-    ``plant_models`` and ``controller_models``, and the folder, even at the end of
-    ``sys.path``, would still shadow a robocosim that only an import hook finds (an editable
-    install) for every process spawned later. Elsewhere (a tool that knows nothing of
+    host provides ``cosim``, ``plant_models`` and ``controller_models``, and the folder, even
+    at the end of ``sys.path``, would still shadow a robocosim that only an import hook finds
+    (an editable install) for every process spawned later. Elsewhere (a tool that knows nothing of
     robocosim) it stays at the end, where :func:`_demote_resources_path` put it.
     """
     import os
@@ -660,7 +659,7 @@ class ModelSlave(Fmi2Slave):
     # -- variable access: the general path -------------------------------------------------------
 
     def _write(self, vrs: list[int], values: list[Any]) -> None:
-        inputs_changed = False
+        into_model = 0  # Real inputs written into the model's u
         for vr, value in zip(vrs, values):
             spec = self._specs[vr]
             if spec.role == "parameter":
@@ -673,13 +672,13 @@ class ModelSlave(Fmi2Slave):
                 self._real[vr] = value
                 if spec.role == "input" and self._lazy is not None:
                     self._lazy.model.u[vr] = value
-                    inputs_changed = True
+                    into_model += 1
             else:
                 self._others[vr] = value
-        if inputs_changed and self._lazy is not None:  # (a parameter in the list drops the model)
+        if into_model and self._lazy is not None:  # (a parameter in the list drops the model)
             self._lazy.inputs_changed()
-            if all(self._specs[vr].role == "input" and self._specs[vr].type == "Real" for vr in vrs):
-                # a master sets the same inputs every step: next time in one assignment
+            if into_model == len(vrs):
+                # only Real inputs: a master sets the same ones every step; next time in one assignment
                 first = vrs[0]
                 contiguous = list(vrs) == list(range(first, first + len(vrs)))
                 self._some_index = slice(first, first + len(vrs)) if contiguous else np.array(vrs)

@@ -61,9 +61,9 @@ BATCH_SECONDS = 1.0
 MAX_BATCH = 64
 #: how long, after SIGINT/SIGTERM, the client waits for the runs in progress to come back, s
 STOP_GRACE = 5.0
-# a local cluster with no worker for this long has lost them for good (a nanny restarts a dead
-# worker within seconds): its runs are failed instead of waited for. Not for --scheduler,
-# where an adaptive deployment may legitimately have no worker until it scales up.
+#: a local cluster with no worker for this long has lost them for good (a nanny restarts a dead
+#: worker within seconds): its runs are failed instead of waited for. Not for --scheduler,
+#: where an adaptive deployment may legitimately have no worker until it scales up.
 WORKERLESS_GRACE = 60.0
 #: an external scheduler (--scheduler) with no worker for this long: a warning that the runs
 #: wait for one (they are not failed: an adaptive deployment may be scaling up)

@@ -413,11 +413,19 @@ class Plant(Model):
             offsets[port.name] = slice(start, start + port.size)
             start += port.size
         self.state_slices = offsets
-        self._output_slices = [
-            (self.output[port.name], offsets[port.name]) for port in self.outputs if port.name in offsets
-        ]
-        # the common case, outputs = the whole state in order, is one copy
-        self._outputs_are_state = [(p.name, p.size) for p in self.outputs] == [(p.name, p.size) for p in self.states]
+        # outputs that copy a state segment, as (y start, x start, size) runs: neighbours in
+        # both merged, so that outputs which are the whole state in order are one copy
+        runs: list[list[int]] = []
+        y_start = 0
+        for port in self.outputs:
+            if port.name in offsets:
+                x_start = offsets[port.name].start
+                if runs and runs[-1][0] + runs[-1][2] == y_start and runs[-1][1] + runs[-1][2] == x_start:
+                    runs[-1][2] += port.size
+                else:
+                    runs.append([y_start, x_start, port.size])
+            y_start += port.size
+        self._output_slices = [(self.y[y0 : y0 + n], slice(x0, x0 + n)) for y0, x0, n in runs]
 
     def reset(self, t0: float) -> None:
         self.x = np.array(self.initial_state(), dtype=float)
@@ -435,9 +443,6 @@ class Plant(Model):
         raise NotImplementedError
 
     def evaluate(self, t: float) -> None:
-        if self._outputs_are_state:
-            self.y[:] = self.x
-            return
         for view, segment in self._output_slices:
             view[:] = self.x[segment]
 

@@ -375,18 +375,25 @@ def test_lazy_evaluation_rule(feedthrough):
     assert model.calls == [("evaluate", 0.5), ("advance", 0.5)]
 
 
+def in_process_slave(model: str, resources):
+    """The adapter of ``model``'s FMU as a Python object (no FMU around it), in
+    initialization mode."""
+    from cosim.fmu_slave import ModelSlave
+
+    cls = type(f"robocosim_{model}", (ModelSlave,), {"model_class": get_model(model)})
+    instance = cls(instance_name="s", resources=str(resources))
+    instance.setup_experiment(0.0)
+    instance.enter_initialization_mode()
+    return instance
+
+
 def test_inputs_set_again_in_one_assignment_land_where_the_general_path_puts_them(tmp_path):
     """The adapter remembers the inputs a master set last (a subset: the plant's ``tau``
     without its ``tau_dist``) and sets them next time in one assignment; whatever the
     sequence of subsets, contiguous or not, the model sees what element-wise writes give,
     a feedthrough model's outputs go stale, and an output in the list is still refused."""
-    from cosim.fmu_slave import ModelSlave
-
-    def slave(model: str) -> ModelSlave:
-        cls = type(f"robocosim_{model}", (ModelSlave,), {"model_class": get_model(model)})
-        instance = cls(instance_name="s", resources=str(tmp_path))
-        instance.setup_experiment(0.0)
-        instance.enter_initialization_mode()
+    def slave(model: str):
+        instance = in_process_slave(model, tmp_path)
         instance.exit_initialization_mode()
         return instance
 
@@ -420,12 +427,7 @@ def test_an_input_and_a_parameter_set_together_in_initialization_mode(tmp_path):
     """A host that reads an output in initialization mode (the model then exists) and sets
     an input and a parameter in one call: the parameter rebuilds the model, which keeps the
     input (this failed with "'NoneType' object has no attribute 'inputs_changed'")."""
-    from cosim.fmu_slave import ModelSlave
-
-    cls = type("robocosim_scara", (ModelSlave,), {"model_class": get_model("scara")})
-    plant = cls(instance_name="s", resources=str(tmp_path))
-    plant.setup_experiment(0.0)
-    plant.enter_initialization_mode()
+    plant = in_process_slave("scara", tmp_path)
     m3 = next(spec for spec in plant._specs if spec.name == "m3")
     outputs = list(range(plant._n_inputs, plant._n_inputs + plant._n_outputs))
     assert plant.get_real(outputs) == [0.0] * 6
