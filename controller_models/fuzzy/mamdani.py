@@ -78,6 +78,25 @@ def centroid_weights(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return area, moment
 
 
+def _input_pairs(x1: ArrayLike, x2: ArrayLike) -> tuple[list[float], list[float], tuple[int, ...]]:
+    """The input pairs as two lists of floats, and their broadcast shape.
+
+    Two numbers, or two lists of numbers of one length (what the controllers pass), skip
+    numpy's conversions, a quarter of a one-pair inference; anything else is broadcast.
+    """
+    if isinstance(x1, float) and isinstance(x2, float):
+        return [float(x1)], [float(x2)], ()
+    if type(x1) is list and type(x2) is list and len(x1) == len(x2):
+        try:
+            return [float(v) for v in x1], [float(v) for v in x2], (len(x1),)
+        except TypeError:  # nested lists: a batch of more dimensions
+            pass
+    x1, x2 = np.asarray(x1, dtype=float), np.asarray(x2, dtype=float)
+    if x1.shape != x2.shape:
+        x1, x2 = np.broadcast_arrays(x1, x2)
+    return x1.ravel().tolist(), x2.ravel().tolist(), x1.shape
+
+
 class Mamdani:
     """Two-input Mamdani fuzzy system (min, max, centre of area).
 
@@ -146,8 +165,8 @@ class Mamdani:
         """Replace the label consequents (validated against the output's terms)."""
         table = parse_rule_table(rules, self.output.labels, self.shape)
         self.rules = table
-        self._rule_label_list = table.indices.ravel().tolist()
-        self._label_sets = self.output.memberships(self.y).T.copy()
+        # each rule's consequent set on the output grid, row i n2 + j for rule (i, j)
+        self._rule_sets = self.output.memberships(self.y).T[table.indices.ravel()]
 
     def rule_centres(self) -> np.ndarray:
         """The label table as numeric centres (centres of the output terms), shape (n1, n2)."""
@@ -183,24 +202,21 @@ class Mamdani:
         activation : numpy.ndarray, shape (..., n1, n2)
             Only if ``return_activation``.
         """
-        x1, x2 = np.asarray(x1, dtype=float), np.asarray(x2, dtype=float)
-        if x1.shape != x2.shape:
-            x1, x2 = np.broadcast_arrays(x1, x2)
-        batch_shape = x1.shape
-        firsts, seconds = x1.ravel().tolist(), x2.ravel().tolist()
+        firsts, seconds, batch_shape = _input_pairs(x1, x2)
         pairs = len(firsts)
         if not pairs:
             u = np.zeros(batch_shape)
             return (u, np.zeros(batch_shape + self.shape)) if return_activation else u
-        nan_pairs = [k for k, (a, b) in enumerate(zip(firsts, seconds)) if a != a or b != b]
-        for k in nan_pairs:  # infer anything, report NaN
-            firsts[k] = seconds[k] = 0.0
+        nan_pairs = []
+        if math.isnan(sum(firsts) + sum(seconds)):  # a NaN input (or infinities that cancel)
+            nan_pairs = [k for k, (a, b) in enumerate(zip(firsts, seconds)) if a != a or b != b]
+            for k in nan_pairs:  # infer anything, report NaN
+                firsts[k] = seconds[k] = 0.0
         rules, weights, width = self._fired_rules(firsts, seconds)
         if centres is None:
             if self.rules is None:
                 raise ParameterError("Mamdani: no label rule table set; pass numeric centres")
-            labels = self._rule_label_list
-            sets = self._label_sets.take([labels[r] for r in rules], axis=0)
+            sets = self._rule_sets.take(rules, axis=0)
         else:
             centres = np.asarray(centres, dtype=float)
             if centres.shape == self.shape:
@@ -219,10 +235,10 @@ class Mamdani:
         clipped = sets.reshape(pairs, width, -1)
         aggregate = clipped[:, 0] if width == 1 else np.maximum.reduce(clipped, axis=1)
         u = [moment / area if area > 0.0 else self._fallback
-             for area, moment in np.dot(aggregate, self._weights).tolist()]
+             for area, moment in aggregate.dot(self._weights).tolist()]
         for k in nan_pairs:
             u[k] = math.nan
-        u = np.array(u).reshape(batch_shape)
+        u = np.array(u[0]) if not batch_shape else np.array(u).reshape(batch_shape)
         if return_activation:
             activation = np.zeros((pairs, self.shape[0] * self.shape[1]))
             fired = [(k // width, r, w) for k, (r, w) in enumerate(zip(rules, weights)) if w > 0.0]
@@ -238,22 +254,22 @@ class Mamdani:
         rules fired by one pair; shorter rows repeat their last rule at activation 0, which
         clips its set to 0 and changes no maximum). The inputs must not be NaN."""
         first, second, n2 = self.first, self.second, self.shape[1]
-        rules, weights, ends = [], [], []
+        rules, weights, counts = [], [], []
         for a, b in zip(firsts, seconds):
-            terms2 = second.active_terms(b)
-            for i, mu1 in first.active_terms(a):
+            terms1, terms2 = first.active_terms(a), second.active_terms(b)
+            for i, mu1 in terms1:
                 row = i * n2
                 for j, mu2 in terms2:
                     rules.append(row + j)
                     weights.append(mu1 if mu1 < mu2 else mu2)
-            ends.append(len(rules))
-        starts = [0, *ends[:-1]]
-        width = max(end - start for start, end in zip(starts, ends))
-        if len(rules) != width * len(ends):
-            padded_rules, padded_weights = [], []
-            for start, end in zip(starts, ends):
-                padding = width - (end - start)
-                padded_rules += rules[start:end] + [rules[end - 1]] * padding
-                padded_weights += weights[start:end] + [0.0] * padding
+            counts.append(len(terms1) * len(terms2))
+        width = max(counts)
+        if len(rules) != width * len(counts):
+            padded_rules, padded_weights, start = [], [], 0
+            for count in counts:
+                end = start + count
+                padded_rules += rules[start:end] + [rules[end - 1]] * (width - count)
+                padded_weights += weights[start:end] + [0.0] * (width - count)
+                start = end
             rules, weights = padded_rules, padded_weights
         return rules, weights, width

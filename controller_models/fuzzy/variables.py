@@ -122,7 +122,12 @@ class LinguisticVariable:
         """Lookup table for :meth:`active_terms`: the universe cut at every breakpoint, and
         for each piece ``[left, right)`` the piecewise-linear terms that can be non-zero on
         it (on its interior, or at ``left``; on the last piece also at ``right``, the upper
-        edge of the universe)."""
+        edge of the universe).
+
+        A piece lies wholly on one side of each term's core, or inside it, so a term is one
+        line there: ``1 + (x - edge) slope`` with ``(b, rise)`` on the rising side and
+        ``(c, -fall)`` on the falling one (``(c - x) fall`` to the last bit), or 1 in the core.
+        That is :meth:`_piecewise_linear`'s value without its min and max."""
         lo, hi = self.universe
         linear = []
         if len(self._linear):
@@ -138,7 +143,13 @@ class LinguisticVariable:
             for position, (k, a, b, c, d) in enumerate(linear):
                 if ((a < right and d > left) or mu_at_cuts[piece, position] > 0.0
                         or (piece == last and mu_at_cuts[piece + 1, position] > 0.0)):
-                    terms.append((k, b, c, float(self._rise[position]), float(self._fall[position])))
+                    middle = 0.5 * (left + right)
+                    if middle < b:
+                        terms.append((k, b, float(self._rise[position])))
+                    elif middle > c:
+                        terms.append((k, c, -float(self._fall[position])))
+                    else:
+                        terms.append((k, 0.0, 0.0))
             self._piece_terms.append(terms)
         self._gauss_terms = (list(zip(self._gauss.tolist(), self.gauss_centres.tolist(),
                                       self.gauss_sigmas.tolist())) if len(self._gauss) else [])
@@ -207,11 +218,10 @@ class LinguisticVariable:
         if piece == len(cuts) - 1:  # x == hi: the last piece
             piece -= 1
         active = []
-        for k, b, c, rise, fall in self._piece_terms[piece]:
-            up, down = (x - b) * rise, (c - x) * fall  # as _piecewise_linear
-            mu = (up if up < down else down) + 1.0
+        for k, edge, slope in self._piece_terms[piece]:
+            mu = (x - edge) * slope + 1.0
             if mu > 0.0:
-                active.append((k, 1.0 if mu > 1.0 else mu))
+                active.append((k, mu))
         if self._gauss_terms:
             for k, centre, sigma in self._gauss_terms:
                 z = (x - centre) / sigma
