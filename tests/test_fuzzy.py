@@ -23,6 +23,7 @@ from controller_models.fuzzy import (
     Trapezoidal,
     Triangular,
     centroid_weights,
+    evenly_spaced,
     format_centres,
     gaussian,
     gaussian_nzp,
@@ -428,16 +429,45 @@ def partitions():
     }
 
 
+def assert_active_terms_are_the_memberships(variable, xs):
+    """active_terms(x) is the non-zero memberships in term order: piecewise-linear terms to
+    the bit, Gaussian ones (math.exp against numpy's) to an ulp. Only where ``x`` is within
+    an ulp beyond a foot may a term differ: ``memberships`` may give it 1e-16 there (its
+    ``1 + (x - b) rise`` rounds), ``active_terms`` leaves it out (x is outside its support)."""
+    gaussian = set(variable._gauss.tolist())
+    for x in xs:
+        expected = {k: mu for k, mu in enumerate(variable.memberships(x).tolist()) if mu > 0.0}
+        active = variable.active_terms(float(x))
+        assert [k for k, _ in active] == sorted(k for k, _ in active)
+        active = dict(active)
+        for k in expected.keys() ^ active.keys():
+            assert max(expected.get(k, 0.0), active.get(k, 0.0)) <= 2e-16, (variable, x, k)
+        for k in expected.keys() & active.keys():
+            if k in gaussian:
+                assert active[k] == pytest.approx(expected[k], rel=1e-15), (variable, x, k)
+            else:
+                assert active[k] == expected[k], (variable, x, k)
+
+
 @pytest.mark.parametrize("name", list(partitions()))
 def test_active_terms_are_the_non_zero_memberships_in_term_order(name):
     rng = np.random.default_rng(3)
     for variable in partitions()[name]:
-        for x in special_inputs(variable, rng, 200):
-            expected = [(k, mu) for k, mu in enumerate(variable.memberships(x).tolist()) if mu > 0.0]
-            active = variable.active_terms(float(x))
-            assert [k for k, _ in active] == [k for k, _ in expected]
-            np.testing.assert_allclose([mu for _, mu in active], [mu for _, mu in expected], rtol=1e-15)
+        assert_active_terms_are_the_memberships(variable, special_inputs(variable, rng, 200))
     assert thirteen_levels("e").active_terms(math.nan) == []
+
+
+@pytest.mark.parametrize("universe", [(-1.0, 1.0), (-0.1, 0.1), (0.0, 0.7), (-2.3, 4.1), (1e-3, 2.5e-3),
+                                      (0.0, 1e-9), (1e300, 1.7e308), (-1.7e308, -1e300)])
+@pytest.mark.parametrize("levels", [3, 7, 13])
+def test_active_terms_at_every_cut_of_evenly_spaced_partitions(universe, levels):
+    # breakpoints that fall between floats put a foot one ulp from its neighbour's peak,
+    # pieces one ulp wide; universes narrower than 1e-8 and near the float limit
+    variable = evenly_spaced("x", universe, [f"L{k}" for k in range(levels)])
+    cuts = np.array(variable._cuts)
+    xs = np.concatenate([cuts, np.nextafter(cuts, -np.inf), np.nextafter(cuts, np.inf),
+                         np.linspace(*universe, 1001)])
+    assert_active_terms_are_the_memberships(variable, xs)
 
 
 @pytest.mark.parametrize("name", list(partitions()))

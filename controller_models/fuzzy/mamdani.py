@@ -81,15 +81,16 @@ def centroid_weights(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _input_pairs(x1: ArrayLike, x2: ArrayLike) -> tuple[list[float], list[float], tuple[int, ...]]:
     """The input pairs as two lists of floats, and their broadcast shape.
 
-    Two numbers, or two lists of numbers of one length (what the controllers pass), skip
-    numpy's conversions, a quarter of a one-pair inference; anything else is broadcast.
+    Two floats, or two lists of numbers of one length (what the controllers pass), are used
+    as they are, without numpy's conversions (more than a microsecond per call). Anything
+    else goes through numpy and is broadcast.
     """
     if isinstance(x1, float) and isinstance(x2, float):
         return [float(x1)], [float(x2)], ()
     if type(x1) is list and type(x2) is list and len(x1) == len(x2):
         try:
             return [float(v) for v in x1], [float(v) for v in x2], (len(x1),)
-        except TypeError:  # nested lists: a batch of more dimensions
+        except TypeError:  # not all numbers (nested lists, a batch of more dimensions): numpy decides
             pass
     x1, x2 = np.asarray(x1, dtype=float), np.asarray(x2, dtype=float)
     if x1.shape != x2.shape:

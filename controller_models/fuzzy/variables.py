@@ -109,8 +109,9 @@ class LinguisticVariable:
             self._a, self._b, self._c, self._d = a, b, c, d
             # A vertical side (a == b or c == d) gets a slope so steep that any representable
             # x off the edge is clipped to 0: 1e300 over the universe width cannot overflow
-            # for x inside the universe.
-            steep = _VERTICAL_SLOPE / (self.universe[1] - self.universe[0])
+            # for x inside the universe (nor can the slope itself: the width counts as at
+            # least 1e-8).
+            steep = _VERTICAL_SLOPE / max(self.universe[1] - self.universe[0], 1e-8)
             self._rise = np.divide(1.0, b - a, out=np.full_like(a, steep), where=b > a)
             self._fall = np.divide(1.0, d - c, out=np.full_like(a, steep), where=d > c)
         if len(self._gauss):
@@ -124,10 +125,13 @@ class LinguisticVariable:
         it (on its interior, or at ``left``; on the last piece also at ``right``, the upper
         edge of the universe).
 
-        A piece lies wholly on one side of each term's core, or inside it, so a term is one
-        line there: ``1 + (x - edge) slope`` with ``(b, rise)`` on the rising side and
-        ``(c, -fall)`` on the falling one (``(c - x) fall`` to the last bit), or 1 in the core.
-        That is :meth:`_piecewise_linear`'s value without its min and max."""
+        The core's ends ``b`` and ``c`` are cuts (or outside the universe), so a piece lies
+        wholly before ``b``, wholly after ``c`` or inside ``[b, c]``, and there a term is one
+        line, ``1 + (x - edge) slope``, stored as ``(k, edge, slope)``: ``(b, rise)`` before
+        the core, ``(c, -fall)`` after it and ``(0, 0)`` (the constant 1) inside. These are
+        :meth:`_piecewise_linear`'s values without its min and max, to the bit: before the
+        core its rising line is the smaller one and at most 1, after it ``(x - c) (-fall)``
+        is ``(c - x) fall`` exactly, since negation is exact."""
         lo, hi = self.universe
         linear = []
         if len(self._linear):
@@ -143,10 +147,9 @@ class LinguisticVariable:
             for position, (k, a, b, c, d) in enumerate(linear):
                 if ((a < right and d > left) or mu_at_cuts[piece, position] > 0.0
                         or (piece == last and mu_at_cuts[piece + 1, position] > 0.0)):
-                    middle = 0.5 * (left + right)
-                    if middle < b:
+                    if right <= b:
                         terms.append((k, b, float(self._rise[position])))
-                    elif middle > c:
+                    elif left >= c:
                         terms.append((k, c, -float(self._fall[position])))
                     else:
                         terms.append((k, 0.0, 0.0))
@@ -203,7 +206,9 @@ class LinguisticVariable:
     def active_terms(self, x: float) -> list[tuple[int, float]]:
         """The terms with non-zero membership at one (saturated) input, as ``(index, mu)``.
 
-        The same numbers as the non-zero entries of :meth:`memberships`, in term order,
+        The same numbers as the non-zero entries of :meth:`memberships` (to the bit for
+        piecewise-linear terms; Gaussian ones may differ in the last bit, ``math.exp``
+        against numpy's), in term order,
         computed on Python floats for only the terms whose support contains ``x`` (at most
         two for an evenly spaced partition): what sparse inference needs, at a fraction of
         the cost of evaluating every term with numpy. A NaN input gives ``[]``.
