@@ -13,8 +13,10 @@ The "before" tree is extracted with ``git archive <rev>`` into a temporary direc
 measurement runs in a child process that imports either that tree (first on ``PYTHONPATH``)
 or this one; the children alternate ``reps`` times, so both see the same machine load, and
 every figure is the best over the repetitions (each child also takes the best of a few
-internal repeats). Times are CPU seconds of the child (``time.process_time``), so a
-machine shared with other jobs inflates them less than wall time would.
+internal repeats), with the slowest repetition in brackets: a goal within that spread of
+the best is not decided by one run. Times are CPU seconds of the child
+(``time.process_time``), so a machine shared with other jobs inflates them less than wall
+time would.
 
 Cases (µs per communication step, or per call for the fuzzy engine):
 
@@ -304,18 +306,19 @@ def main(argv: list[str] | None = None) -> int:
             rev = args.before_rev or default_before_rev(repo)
             label = rev[:12]
             before_tree = unpack_revision(rev, Path(tmp), repo)
-        best: dict[str, dict[str, float]] = {"before": {}, "after": {}}
+        runs: dict[str, dict[str, list[float]]] = {"before": {}, "after": {}}
         for _ in range(args.reps):
             for which, tree in (("before", before_tree), ("after", None)):
                 for case, value in run_child(tree, args.fmu, args.cases).items():
-                    best[which][case] = min(value, best[which].get(case, float("inf")))
+                    runs[which].setdefault(case, []).append(value)
     print(f"before: {label}   after: {repo} (working tree)   best of {args.reps} alternating runs, "
-          f"CPU time")
-    print(f"{'case':52s} {'before':>10s} {'after':>10s} {'speed-up':>9s}")
-    for case, before in best["before"].items():
-        after = best["after"][case]
+          f"CPU time; in brackets the slowest run, for the spread")
+    print(f"{'case':52s} {'before':>18s} {'after':>18s} {'speed-up':>9s}")
+    for case, before in runs["before"].items():
+        after = runs["after"][case]
         unit = "us/call" if case.startswith("Mamdani") else "us/step"
-        print(f"{case:52s} {before * 1e6:10.1f} {after * 1e6:10.1f} {before / after:8.1f}x  {unit}")
+        print(f"{case:52s} {min(before) * 1e6:8.1f} ({max(before) * 1e6:6.1f}) "
+              f"{min(after) * 1e6:8.1f} ({max(after) * 1e6:6.1f}) {min(before) / min(after):8.1f}x  {unit}")
     return 0
 
 
