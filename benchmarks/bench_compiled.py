@@ -126,14 +126,16 @@ def main() -> None:
                 figures = json.loads(done.stdout)
                 if figures.pop("compiled") != (variant != "interpreted"):
                     raise SystemExit(f"{variant}: the child imported the wrong modules")
+                slot = best.setdefault(variant, {})
                 for name, value in figures.items():
-                    best.setdefault(variant, {})[name] = min(value, best.get(variant, {}).get(name, float("inf")))
-    names = list(best["interpreted"])
+                    slot[name] = min(value, slot.get(name, float("inf")))
     print(f"revision {args.rev}, best of {args.reps} alternating rounds, CPU us per call")
     print(f"{'call':44s}" + "".join(f"{v:>14s}" for v in best) + "   cython/interp  mypyc/interp")
     step = ("reference evaluate", "computed torque evaluate", "SCARA advance (RK4)")  # derivatives: inside advance
-    for name in names + ["one step: reference + controller + advance"]:
-        row = {v: (sum(best[v][k] for k in step) if name not in best[v] else best[v][name]) for v in best}
+    for figures in best.values():
+        figures["one step: reference + controller + advance"] = sum(figures[k] for k in step)
+    for name in best["interpreted"]:
+        row = {v: best[v][name] for v in best}
         print(f"{name:44s}" + "".join(f"{row[v]:14.2f}" for v in best)
               + f"{row['cython'] / row['interpreted']:15.2f}{row['mypyc'] / row['interpreted']:14.2f}")
 

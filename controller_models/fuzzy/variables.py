@@ -206,12 +206,12 @@ class LinguisticVariable:
     def active_terms(self, x: float) -> list[tuple[int, float]]:
         """The terms with non-zero membership at one (saturated) input, as ``(index, mu)``.
 
-        The same numbers as the non-zero entries of :meth:`memberships` (to the bit for
-        piecewise-linear terms; Gaussian ones may differ in the last bit, ``math.exp``
-        against numpy's), in term order,
-        computed on Python floats for only the terms whose support contains ``x`` (at most
-        two for an evenly spaced partition): what sparse inference needs, at a fraction of
-        the cost of evaluating every term with numpy. A NaN input gives ``[]``.
+        The same numbers as the non-zero entries of :meth:`memberships`, in term order (to
+        the bit for piecewise-linear terms; Gaussian ones may differ in the last bit,
+        ``math.exp`` against numpy's), computed on Python floats for only the terms whose
+        support contains ``x`` (at most two for an evenly spaced partition): what sparse
+        inference needs, at a fraction of the cost of evaluating every term with numpy. A
+        NaN input gives ``[]``.
         """
         lo, hi = self.universe
         if not lo < x < hi:  # on or beyond an edge (saturate), or NaN
