@@ -35,7 +35,7 @@ clipped and aggregated: a rule that does not fire has activation 0 and clips its
 so leaving it out of the max changes nothing, and the result is the dense engine's to
 round-off. The fired rules are found on Python floats, pair by pair; clipping, the max and
 the two sums of the centre of area are numpy calls on one ``(pairs, K, resolution)``
-array for the whole batch (``K`` the most rules fired by one pair). At this size a numpy
+array for the whole batch (``K`` the most rules one pair can fire). At this size a numpy
 call costs about a microsecond whatever it does, so the count of calls, not of rules, is
 what an inference costs.
 """
@@ -251,11 +251,13 @@ class Mamdani:
 
     def _fired_rules(self, firsts: list[float], seconds: list[float]) -> tuple[list[int], list[float], int]:
         """The rules that fire for each input pair, pair after pair: flat rule index
-        ``i n2 + j`` and activation ``min(mu_i, mu_j) > 0``, ``width`` per pair (the most
-        rules fired by one pair; shorter rows repeat their last rule at activation 0, which
-        clips its set to 0 and changes no maximum). The inputs must not be NaN."""
+        ``i n2 + j`` and activation ``min(mu_i, mu_j) > 0``, ``width`` per pair. The width is
+        the most rules one pair can fire (4 with evenly spaced triangular partitions); a pair
+        that fires fewer repeats its last rule at activation 0, which clips its set to 0 and
+        changes no maximum. The inputs must not be NaN."""
         first, second, n2 = self.first, self.second, self.shape[1]
-        rules, weights, counts = [], [], []
+        width = first.most_active * second.most_active
+        rules, weights = [], []
         for a, b in zip(firsts, seconds):
             terms1, terms2 = first.active_terms(a), second.active_terms(b)
             for i, mu1 in terms1:
@@ -263,14 +265,8 @@ class Mamdani:
                 for j, mu2 in terms2:
                     rules.append(row + j)
                     weights.append(mu1 if mu1 < mu2 else mu2)
-            counts.append(len(terms1) * len(terms2))
-        width = max(counts)
-        if len(rules) != width * len(counts):
-            padded_rules, padded_weights, start = [], [], 0
-            for count in counts:
-                end = start + count
-                padded_rules += rules[start:end] + [rules[end - 1]] * (width - count)
-                padded_weights += weights[start:end] + [0.0] * (width - count)
-                start = end
-            rules, weights = padded_rules, padded_weights
+            missing = width - len(terms1) * len(terms2)
+            if missing:
+                rules += [rules[-1]] * missing
+                weights += [0.0] * missing
         return rules, weights, width

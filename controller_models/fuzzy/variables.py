@@ -157,6 +157,8 @@ class LinguisticVariable:
         self._gauss_terms = (list(zip(self._gauss.tolist(), self.gauss_centres.tolist(),
                                       self.gauss_sigmas.tolist())) if len(self._gauss) else [])
         self._mixed = bool(linear) and bool(self._gauss_terms)
+        self.most_active = max(map(len, self._piece_terms), default=0) + len(self._gauss_terms)
+        """The most terms :meth:`active_terms` can return (2 for an evenly spaced partition)."""
 
     def __repr__(self) -> str:
         return f"LinguisticVariable({self.name!r}, {self.universe}, labels={self.labels})"
