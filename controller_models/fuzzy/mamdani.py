@@ -239,7 +239,10 @@ class Mamdani:
              for area, moment in aggregate.dot(self._weights).tolist()]
         for k in nan_pairs:
             u[k] = math.nan
-        u = np.array(u[0]) if not batch_shape else np.array(u).reshape(batch_shape)
+        if len(batch_shape) == 1:  # the controllers' batch of joints: no reshape to pay for
+            u = np.array(u)
+        else:
+            u = np.array(u[0]) if not batch_shape else np.array(u).reshape(batch_shape)
         if return_activation:
             activation = np.zeros((pairs, self.shape[0] * self.shape[1]))
             fired = [(k // width, r, w) for k, (r, w) in enumerate(zip(rules, weights)) if w > 0.0]
