@@ -32,15 +32,25 @@ Sparse inference: only the rules whose antecedents both have non-zero membership
 (:meth:`~controller_models.fuzzy.variables.LinguisticVariable.active_terms`; with
 overlapping triangular partitions at most 2 x 2 per input pair), and only those are
 clipped and aggregated: a rule that does not fire has activation 0 and clips its set to 0,
-so leaving it out of the max changes nothing, and the result is the dense engine's to
-round-off. The fired rules are found on Python floats, pair by pair; clipping, the max and
-the two sums of the centre of area are numpy calls on one ``(pairs, K, resolution)``
-array for the whole batch (``K`` the most rules one pair can fire). At this size a numpy
-call costs about a microsecond whatever it does, so the count of calls, not of rules, is
-what an inference costs.
+so leaving it out of the max changes nothing. The fired rules are found on Python floats,
+pair by pair; clipping, the max and the two sums of the centre of area are numpy calls on
+one array for the whole batch. At this size a numpy call costs about a microsecond
+whatever it does, so the count of calls, not of rules, is what an inference costs.
+
+* With label consequents the aggregate is built per output term: each term is clipped once,
+  at its *strength*, the largest activation of the fired rules that conclude it. That is
+  the max over those rules of their clipped sets, exactly, since min and max are exact:
+  ``max(min(w1, mu), min(w2, mu)) = min(max(w1, w2), mu)``. At each grid point only the
+  terms non-zero there count (at most two for an evenly spaced partition), so the array
+  is ``(pairs, K, resolution)`` with ``K`` the most terms non-zero at one grid point.
+* With numeric centres every fired rule has its own set: the array is
+  ``(pairs, width, resolution)`` with ``width`` the most rules one pair can fire.
+
+Both give the dense engine's aggregate to the bit, and its output to round-off.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -76,6 +86,21 @@ def centroid_weights(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     moment[:-1] += h * (2 * y[:-1] + y[1:]) / 6
     moment[1:] += h * (y[:-1] + 2 * y[1:]) / 6
     return area, moment
+
+
+def _terms_on_grid(memberships: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The output terms that are non-zero at each grid point, from the memberships
+    ``(resolution, terms)`` on the grid: their indices and memberships, each ``(K,
+    resolution)`` with ``K`` the most terms non-zero at one point. A point with fewer
+    repeats its last term, which changes no maximum; a point where none is non-zero lists
+    term 0, whose membership there is 0."""
+    nonzero = memberships > 0.0
+    width = max(int(nonzero.sum(axis=1).max()), 1)
+    indices = np.empty((width, len(memberships)), dtype=np.intp)
+    for k, row in enumerate(nonzero):
+        listed = np.flatnonzero(row).tolist() or [0]
+        indices[:, k] = listed + listed[-1:] * (width - len(listed))
+    return indices, np.take_along_axis(memberships.T, indices, axis=0)
 
 
 def _input_pairs(x1: ArrayLike, x2: ArrayLike) -> tuple[list[float], list[float], tuple[int, ...]]:
@@ -158,6 +183,8 @@ class Mamdani:
             nearest = min(output.terms.values(), key=lambda mf: abs(mf.centre - middle))
             consequent_shape = nearest.translated(-nearest.centre)
         self.consequent_shape = consequent_shape
+        self._grid_terms, self._grid_memberships = _terms_on_grid(output.memberships(self.y))
+        self._gathers: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.rules: RuleTable | None = None
         if rules is not None:
             self.set_rules(rules)
@@ -166,8 +193,8 @@ class Mamdani:
         """Replace the label consequents (validated against the output's terms)."""
         table = parse_rule_table(rules, self.output.labels, self.shape)
         self.rules = table
-        # each rule's consequent set on the output grid, row i n2 + j for rule (i, j)
-        self._rule_sets = self.output.memberships(self.y).T[table.indices.ravel()]
+        self._rule_terms = table.indices.ravel().tolist()
+        """The output term of rule ``(i, j)`` at ``i n2 + j``."""
 
     def rule_centres(self) -> np.ndarray:
         """The label table as numeric centres (centres of the output terms), shape (n1, n2)."""
@@ -213,12 +240,18 @@ class Mamdani:
             nan_pairs = [k for k, (a, b) in enumerate(zip(firsts, seconds)) if a != a or b != b]
             for k in nan_pairs:  # infer anything, report NaN
                 firsts[k] = seconds[k] = 0.0
-        rules, weights, width = self._fired_rules(firsts, seconds)
         if centres is None:
             if self.rules is None:
                 raise ParameterError("Mamdani: no label rule table set; pass numeric centres")
-            sets = self._rule_sets.take(rules, axis=0)
+            # max over the output terms non-zero at each grid point of min(strength, membership)
+            indices, memberships = self._gather(pairs)
+            sets = np.array(self._term_strengths(firsts, seconds)).take(indices)
+            np.minimum(sets, memberships, out=sets)
+            aggregate = functools.reduce(np.maximum, sets)
+            if return_activation:  # the activation matrix is rule by rule
+                rules, weights, width = self._fired_rules(firsts, seconds)
         else:
+            rules, weights, width = self._fired_rules(firsts, seconds)
             centres = np.asarray(centres, dtype=float)
             if centres.shape == self.shape:
                 rule_centres = centres.take(rules)
@@ -230,11 +263,11 @@ class Mamdani:
                     f"Mamdani: centres must have shape {self.shape} (one table) or "
                     f"{batch_shape + self.shape} (one table per input pair), got {centres.shape}")
             sets = self.consequent_shape(self.y - rule_centres[:, None])
-        # max over each pair's rules of min(activation, consequent set), then the centre of
-        # area; ``sets`` is a fresh (rules, resolution) array, clipped in place
-        np.minimum(sets, np.array(weights)[:, None], out=sets)
-        clipped = sets.reshape(pairs, width, -1)
-        aggregate = clipped[:, 0] if width == 1 else np.maximum.reduce(clipped, axis=1)
+            # max over each pair's rules of min(activation, consequent set); ``sets`` is a
+            # fresh (rules, resolution) array, clipped in place
+            np.minimum(sets, np.array(weights)[:, None], out=sets)
+            clipped = sets.reshape(pairs, width, -1)
+            aggregate = clipped[:, 0] if width == 1 else np.maximum.reduce(clipped, axis=1)
         u = [moment / area if area > 0.0 else self._fallback
              for area, moment in aggregate.dot(self._weights).tolist()]
         for k in nan_pairs:
@@ -251,6 +284,39 @@ class Mamdani:
             activation[nan_pairs] = math.nan
             return u, activation.reshape(batch_shape + self.shape)
         return u
+
+    def _gather(self, pairs: int) -> tuple[np.ndarray, np.ndarray]:
+        """For a batch of ``pairs``: where in the pairs' term strengths (flat, pair after pair)
+        the output terms non-zero at each grid point are, and their memberships there, both
+        ``(K, pairs, resolution)``. Kept for batches of up to 16 pairs, the controllers' size."""
+        found = self._gathers.get(pairs)
+        if found is not None:
+            return found
+        indices = self._grid_terms[:, None, :] + len(self.output) * np.arange(pairs)[:, None]
+        memberships = np.broadcast_to(self._grid_memberships[:, None, :], indices.shape)
+        if pairs <= 16:
+            memberships = memberships.copy()  # contiguous: np.minimum takes half the time
+            self._gathers[pairs] = indices, memberships
+        return indices, memberships
+
+    def _term_strengths(self, firsts: list[float], seconds: list[float]) -> list[float]:
+        """For each input pair, the strength of each output term: the largest activation
+        ``min(mu_i, mu_j)`` of the fired rules that conclude it, 0 where none does; pair
+        after pair in one list. The inputs must not be NaN."""
+        first, second, n2 = self.first, self.second, self.shape[1]
+        rule_terms, terms = self._rule_terms, len(self.output)
+        strengths = [0.0] * (terms * len(firsts))
+        for pair, (a, b) in enumerate(zip(firsts, seconds)):
+            start = pair * terms
+            terms2 = second.active_terms(b)
+            for i, mu1 in first.active_terms(a):
+                row = i * n2
+                for j, mu2 in terms2:
+                    activation = mu1 if mu1 < mu2 else mu2
+                    slot = start + rule_terms[row + j]
+                    if activation > strengths[slot]:
+                        strengths[slot] = activation
+        return strengths
 
     def _fired_rules(self, firsts: list[float], seconds: list[float]) -> tuple[list[int], list[float], int]:
         """The rules that fire for each input pair, pair after pair: flat rule index
