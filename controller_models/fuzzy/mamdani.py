@@ -42,11 +42,11 @@ whatever it does, so the count of calls, not of rules, is what an inference cost
   the max over those rules of their clipped sets, exactly, since min and max are exact:
   ``max(min(w1, mu), min(w2, mu)) = min(max(w1, w2), mu)``. At each grid point only the
   terms non-zero there count (at most two for an evenly spaced partition), so the array
-  is ``(pairs, K, resolution)`` with ``K`` the most terms non-zero at one grid point.
+  is ``(K, pairs, resolution)`` with ``K`` the most terms non-zero at one grid point.
 * With numeric centres every fired rule has its own set: the array is
   ``(pairs, width, resolution)`` with ``width`` the most rules one pair can fire.
 
-Both give the dense engine's aggregate to the bit, and its output to round-off.
+Both give the dense engine's output to round-off.
 """
 from __future__ import annotations
 
