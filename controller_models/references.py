@@ -25,20 +25,23 @@ from plant_models.base import Parameter, ParameterError, Port, Source
 PROFILES = ("step", "quintic", "sinusoid")
 
 
-def _profile_value(profile: str, t: float, q0: float, q1: float, t0: float, duration: float,
-                   amplitude: float, omega: float, phase: float) -> tuple[float, float, float]:
-    if profile == "step":
-        return (q1 if t >= t0 else q0), 0.0, 0.0
-    if profile == "quintic":
-        s = min(max((t - t0) / duration, 0.0), 1.0)
-        span = q1 - q0
-        position = q0 + span * s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
-        if s <= 0.0 or s >= 1.0:
-            return position, 0.0, 0.0
-        velocity = span / duration * 30.0 * s * s * (1.0 - s) ** 2
-        acceleration = span / duration**2 * 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s)
-        return position, velocity, acceleration
-    # sinusoid
+def _step(t: float, q0: float, q1: float, t0: float) -> tuple[float, float, float]:
+    return (q1 if t >= t0 else q0), 0.0, 0.0
+
+
+def _quintic(t: float, q0: float, q1: float, t0: float, duration: float) -> tuple[float, float, float]:
+    s = min(max((t - t0) / duration, 0.0), 1.0)
+    span = q1 - q0
+    position = q0 + span * s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+    if s <= 0.0 or s >= 1.0:
+        return position, 0.0, 0.0
+    velocity = span / duration * 30.0 * s * s * (1.0 - s) ** 2
+    acceleration = span / duration**2 * 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s)
+    return position, velocity, acceleration
+
+
+def _sinusoid(t: float, q0: float, amplitude: float, omega: float, phase: float,
+              t0: float) -> tuple[float, float, float]:
     tau = max(t - t0, 0.0)
     angle = omega * tau + phase
     position = q0 + amplitude * math.sin(angle)
@@ -46,6 +49,10 @@ def _profile_value(profile: str, t: float, q0: float, q1: float, t0: float, dura
         return position, 0.0, 0.0
     return (position, amplitude * omega * math.cos(angle),
             -amplitude * omega * omega * math.sin(angle))
+
+
+_PROFILE_VALUE = {"step": _step, "quintic": _quintic, "sinusoid": _sinusoid}
+"""Each profile's position, velocity and acceleration at ``t``, from its own constants."""
 
 
 class JointReference(Source):
@@ -63,16 +70,17 @@ class JointReference(Source):
                 )
             if profile == "quintic" and p.T[i - 1] <= 0.0:
                 raise ParameterError(f"{self.name}.T[{i}] must be positive for a quintic profile")
-        self._rows = [
-            (str(p.profile[i]), float(p.q0[i]), float(p.q1[i]), float(p.t0[i]), float(p.T[i]),
-             float(p.A[i]), float(p.omega[i]), float(p.phi[i]))
-            for i in range(self.joints)
-        ]
+        self._profiles = []  # per joint: its profile's function and that function's constants
+        for i in range(self.joints):
+            profile, q0, q1, t0 = str(p.profile[i]), float(p.q0[i]), float(p.q1[i]), float(p.t0[i])
+            constants = {"step": (q0, q1, t0), "quintic": (q0, q1, t0, float(p.T[i])),
+                         "sinusoid": (q0, float(p.A[i]), float(p.omega[i]), float(p.phi[i]), t0)}
+            self._profiles.append((_PROFILE_VALUE[profile], constants[profile]))
         self._q, self._qd, self._qdd = (self.output[k] for k in ("q_ref", "qd_ref", "qdd_ref"))
 
     def evaluate(self, t: float) -> None:
-        for i, row in enumerate(self._rows):
-            self._q[i], self._qd[i], self._qdd[i] = _profile_value(row[0], t, *row[1:])
+        for i, (value, constants) in enumerate(self._profiles):
+            self._q[i], self._qd[i], self._qdd[i] = value(t, *constants)
 
 
 def _reference_class(joints: int, units: tuple[str, ...], name: str, doc: str) -> type[JointReference]:

@@ -53,7 +53,7 @@ def trapezoidal_step(f: Derivative, t: float, x: Sequence[float], h: float) -> l
     f0 = f(t, x)
     half = 0.5 * h
     x_next = [xi + h * fi for xi, fi in zip(x, f0)]
-    tolerance = TRAPEZOIDAL_TOLERANCE * (1.0 + max(abs(xi) for xi in x))
+    tolerance = TRAPEZOIDAL_TOLERANCE * (1.0 + max(map(abs, x)))
     for _ in range(TRAPEZOIDAL_MAX_ITERATIONS):
         candidate = [xi + half * (a + b) for xi, a, b in zip(x, f0, f(t + h, x_next))]
         if all(abs(c - n) <= tolerance for c, n in zip(candidate, x_next)):  # False on NaN
