@@ -26,10 +26,12 @@ PROFILES = ("step", "quintic", "sinusoid")
 
 
 def _step(t: float, q0: float, q1: float, t0: float) -> tuple[float, float, float]:
+    """``q0`` before ``t0``, ``q1`` from ``t0`` on, at rest."""
     return (q1 if t >= t0 else q0), 0.0, 0.0
 
 
 def _quintic(t: float, q0: float, q1: float, t0: float, duration: float) -> tuple[float, float, float]:
+    """Rest to rest from ``q0`` to ``q1`` over ``[t0, t0 + duration]``."""
     s = min(max((t - t0) / duration, 0.0), 1.0)
     span = q1 - q0
     position = q0 + span * s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
@@ -40,8 +42,9 @@ def _quintic(t: float, q0: float, q1: float, t0: float, duration: float) -> tupl
     return position, velocity, acceleration
 
 
-def _sinusoid(t: float, q0: float, amplitude: float, omega: float, phase: float,
-              t0: float) -> tuple[float, float, float]:
+def _sinusoid(t: float, q0: float, t0: float, amplitude: float, omega: float,
+              phase: float) -> tuple[float, float, float]:
+    """``q0 + amplitude sin(omega (t - t0) + phase)`` from ``t0`` on, its value at ``t0`` before."""
     tau = max(t - t0, 0.0)
     angle = omega * tau + phase
     position = q0 + amplitude * math.sin(angle)
@@ -72,9 +75,9 @@ class JointReference(Source):
                 raise ParameterError(f"{self.name}.T[{i}] must be positive for a quintic profile")
         self._profiles = []  # per joint: its profile's function and that function's constants
         for i in range(self.joints):
-            profile, q0, q1, t0 = str(p.profile[i]), float(p.q0[i]), float(p.q1[i]), float(p.t0[i])
+            profile, q0, q1, t0 = p.profile[i], float(p.q0[i]), float(p.q1[i]), float(p.t0[i])
             constants = {"step": (q0, q1, t0), "quintic": (q0, q1, t0, float(p.T[i])),
-                         "sinusoid": (q0, float(p.A[i]), float(p.omega[i]), float(p.phi[i]), t0)}
+                         "sinusoid": (q0, t0, float(p.A[i]), float(p.omega[i]), float(p.phi[i]))}
             self._profiles.append((_PROFILE_VALUE[profile], constants[profile]))
         self._q, self._qd, self._qdd = (self.output[k] for k in ("q_ref", "qd_ref", "qdd_ref"))
 
@@ -83,7 +86,8 @@ class JointReference(Source):
             self._q[i], self._qd[i], self._qdd[i] = value(t, *constants)
 
 
-def _reference_class(joints: int, units: tuple[str, ...], name: str, doc: str) -> type[JointReference]:
+def _reference_class(class_name: str, joints: int, units: tuple[str, ...], name: str,
+                     doc: str) -> type[JointReference]:
     def vec(value: float) -> tuple[float, ...]:
         return (value,) * joints
 
@@ -106,18 +110,18 @@ def _reference_class(joints: int, units: tuple[str, ...], name: str, doc: str) -
         Port("qdd_ref", joints, tuple(u + "/s2" for u in units), "desired joint acceleration"),
     )
     return type(
-        f"JointReference{joints}", (JointReference,),
+        class_name, (JointReference,),
         {"__doc__": doc, "__module__": __name__, "name": name, "joints": joints,
          "description": doc, "parameters": parameters, "outputs": outputs},
     )
 
 
 JointReference3 = _reference_class(
-    3, ("rad", "rad", "m"), "joint_reference_3",
+    "JointReference3", 3, ("rad", "rad", "m"), "joint_reference_3",
     "step / quintic / sinusoid reference for three joints (RRP units: rad, rad, m)")
 JointReference3R = _reference_class(
-    3, ("rad", "rad", "rad"), "joint_reference_3r",
+    "JointReference3R", 3, ("rad", "rad", "rad"), "joint_reference_3r",
     "step / quintic / sinusoid reference for three revolute joints (rad)")
 JointReference6 = _reference_class(
-    6, ("m", "m", "m", "rad", "rad", "rad"), "joint_reference_6",
+    "JointReference6", 6, ("m", "m", "m", "rad", "rad", "rad"), "joint_reference_6",
     "step / quintic / sinusoid reference for the continuum robot q = (s1, s2, s3, th1, th2, th3)")

@@ -1,8 +1,10 @@
 """FMUs of every catalogue model: valid, self-describing, and usable by another master."""
 from __future__ import annotations
 
+import importlib
 import json
 import os
+import pickle
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -35,6 +37,19 @@ def test_model_identifiers_and_script_names_are_unique(fmu_dir):
             module = fmu.read("resources/slavemodule.txt").decode().strip()
             assert module == model_identifier(models()[name])
             assert f"binaries/linux64/{module}.so" in fmu.namelist()
+
+
+def test_every_fmu_imports_the_class_of_its_own_model(fmu_dir):
+    """An FMU's script imports its model class by the class's name, and pickle finds classes
+    the same way: each name must lead back to that very class. (joint_reference_3r's class
+    was also called JointReference3, so its FMU ran joint_reference_3's class.)"""
+    for name, cls in models().items():
+        assert getattr(importlib.import_module(cls.__module__), cls.__name__) is cls, name
+        assert pickle.loads(pickle.dumps(cls)) is cls, name
+        with zipfile.ZipFile(fmu_path(name, fmu_dir)) as fmu:
+            script = fmu.read(f"resources/{model_identifier(cls)}.py").decode()
+        assert f"from {cls.__module__} import {cls.__name__}\n" in script, name
+        assert f"    model_class = {cls.__name__}\n" in script, name
 
 
 def test_variables_carry_units_descriptions_and_contract_names(fmu_dir):

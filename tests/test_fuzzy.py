@@ -511,6 +511,24 @@ def test_sparse_inference_keeps_batch_shapes_and_reports_nan_inputs():
     assert u[2] == pytest.approx(float(dense_mamdani(engine, 1.0, -1.0)[0]), abs=1e-12)
 
 
+def test_pairs_that_fire_no_rule_give_the_middle_of_the_output_universe():
+    """Gaussian sets so narrow that between them every membership underflows to 0: a pair
+    there fires no rule (first in its batch or not), which the dense engine answers with
+    the middle of the output universe and zero activations."""
+    x = LinguisticVariable("x", (-1.0, 1.0), {"N": Gaussian(-1.0, 0.01), "P": Gaussian(1.0, 0.01)})
+    engine = Mamdani(x, seven_levels("y"), seven_levels("U", (-3.0, 5.0)), [["NB"] * 7, ["PB"] * 7])
+    centres = np.array([[-2.0] * 7, [2.0] * 7])
+    for x1, x2 in (([0.0, 1.0], [0.0, 0.5]), ([1.0, 0.0, 0.0], [0.5, 0.0, -0.3]), ([0.0], [0.0])):
+        expected, dense_activation = dense_mamdani(engine, x1, x2)
+        u, activation = engine.infer(x1, x2, return_activation=True)
+        np.testing.assert_allclose(u, expected, atol=1e-12)
+        np.testing.assert_array_equal(activation, dense_activation)
+        assert u[x1.index(0.0)] == 1.0  # the middle of [-3, 5]
+        np.testing.assert_allclose(engine.infer(x1, x2, centres), dense_mamdani(engine, x1, x2, centres)[0],
+                                   atol=1e-12)
+    assert float(engine.infer(0.0, 0.0)) == 1.0
+
+
 # -- rule tables ------------------------------------------------------------------------------
 
 

@@ -30,9 +30,9 @@ far outside the output universe), the output is the middle of the output univers
 
 Sparse inference: only the rules whose antecedents both have non-zero membership fire
 (:meth:`~controller_models.fuzzy.variables.LinguisticVariable.active_terms`; with
-overlapping triangular partitions at most 2 x 2 per input pair), and only those are
-clipped and aggregated: a rule that does not fire has activation 0 and clips its set to 0,
-so leaving it out of the max changes nothing. The fired rules are found on Python floats,
+overlapping triangular partitions at most 2 x 2 per input pair), and only those count:
+a rule that does not fire has activation 0 and clips its set to 0, so leaving it out of
+the max changes nothing. The fired rules are found on Python floats,
 pair by pair; clipping, the max and the two sums of the centre of area are numpy calls on
 one array for the whole batch. At this size a numpy call costs about a microsecond
 whatever it does, so the count of calls, not of rules, is what an inference costs.
@@ -279,16 +279,19 @@ class Mamdani:
         if return_activation:
             activation = np.zeros((pairs, self.shape[0] * self.shape[1]))
             fired = [(k // width, r, w) for k, (r, w) in enumerate(zip(rules, weights)) if w > 0.0]
-            owners, flat_rules, values = zip(*fired)
-            activation[owners, flat_rules] = values
+            if fired:
+                owners, flat_rules, values = zip(*fired)
+                activation[owners, flat_rules] = values
             activation[nan_pairs] = math.nan
             return u, activation.reshape(batch_shape + self.shape)
         return u
 
     def _gather(self, pairs: int) -> tuple[np.ndarray, np.ndarray]:
-        """For a batch of ``pairs``: where in the pairs' term strengths (flat, pair after pair)
-        the output terms non-zero at each grid point are, and their memberships there, both
-        ``(K, pairs, resolution)``. Kept for batches of up to 16 pairs, the controllers' size."""
+        """What the label path gathers for a batch of ``pairs``, both ``(K, pairs,
+        resolution)``: at ``[k, p, r]``, the position in the flat list of term strengths (pair
+        after pair) of the ``k``-th output term non-zero at grid point ``r``, for pair ``p``;
+        and that term's membership at ``r``. Kept for batches of up to 16 pairs (the
+        controllers' sizes)."""
         found = self._gathers.get(pairs)
         if found is not None:
             return found
@@ -320,10 +323,10 @@ class Mamdani:
 
     def _fired_rules(self, firsts: list[float], seconds: list[float]) -> tuple[list[int], list[float], int]:
         """The rules that fire for each input pair, pair after pair: flat rule index
-        ``i n2 + j`` and activation ``min(mu_i, mu_j) > 0``, ``width`` per pair. The width is
-        the most rules one pair can fire (4 with evenly spaced triangular partitions); a pair
-        that fires fewer repeats its last rule at activation 0, which clips its set to 0 and
-        changes no maximum. The inputs must not be NaN."""
+        ``i n2 + j`` and activation ``min(mu_i, mu_j) > 0``, ``width`` per pair. The width
+        bounds the rules one pair can fire (4 with evenly spaced triangular partitions); a
+        pair that fires fewer is padded with a rule at activation 0, which clips its set to
+        0 and changes no maximum. The inputs must not be NaN."""
         first, second, n2 = self.first, self.second, self.shape[1]
         width = first.most_active * second.most_active
         rules, weights = [], []
@@ -336,6 +339,6 @@ class Mamdani:
                     weights.append(mu1 if mu1 < mu2 else mu2)
             missing = width - len(terms1) * len(terms2)
             if missing:
-                rules += [rules[-1]] * missing
+                rules += [rules[-1] if rules else 0] * missing  # (none yet: any rule)
                 weights += [0.0] * missing
         return rules, weights, width

@@ -158,7 +158,9 @@ class LinguisticVariable:
                                       self.gauss_sigmas.tolist())) if len(self._gauss) else [])
         self._mixed = bool(linear) and bool(self._gauss_terms)
         self.most_active = max(map(len, self._piece_terms), default=0) + len(self._gauss_terms)
-        """The most terms :meth:`active_terms` can return (2 for an evenly spaced partition)."""
+        """A bound on the terms :meth:`active_terms` returns: the most piecewise-linear terms
+        that can be non-zero on one piece of the universe, plus every Gaussian term (2 for an
+        evenly spaced partition)."""
 
     def __repr__(self) -> str:
         return f"LinguisticVariable({self.name!r}, {self.universe}, labels={self.labels})"
