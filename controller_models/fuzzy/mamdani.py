@@ -32,10 +32,10 @@ Sparse inference: only the rules whose antecedents both have non-zero membership
 (:meth:`~controller_models.fuzzy.variables.LinguisticVariable.active_terms`; with
 overlapping triangular partitions at most 2 x 2 per input pair), and only those count:
 a rule that does not fire has activation 0 and clips its set to 0, so leaving it out of
-the max changes nothing. The fired rules are found on Python floats,
-pair by pair; clipping, the max and the two sums of the centre of area are numpy calls on
-one array for the whole batch. At this size a numpy call costs about a microsecond
-whatever it does, so the count of calls, not of rules, is what an inference costs.
+the max changes nothing. The fired rules are found on Python floats, pair by pair;
+clipping, the max and the two sums of the centre of area are numpy calls on one array for
+the whole batch. At this size a numpy call costs about a microsecond whatever it does, so
+the count of calls, not of rules, is what an inference costs.
 
 * With label consequents the aggregate is built per output term: each term is clipped once,
   at its *strength*, the largest activation of the fired rules that conclude it. That is
