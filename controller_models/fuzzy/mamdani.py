@@ -272,10 +272,9 @@ class Mamdani:
              for area, moment in aggregate.dot(self._weights).tolist()]
         for k in nan_pairs:
             u[k] = math.nan
-        if len(batch_shape) == 1:  # the controllers' batch of joints: no reshape to pay for
-            u = np.array(u)
-        else:
-            u = np.array(u[0]) if not batch_shape else np.array(u).reshape(batch_shape)
+        u = np.array(u if batch_shape else u[0])  # 0-d for scalars
+        if len(batch_shape) > 1:
+            u = u.reshape(batch_shape)
         if return_activation:
             activation = np.zeros((pairs, self.shape[0] * self.shape[1]))
             fired = [(k // width, r, w) for k, (r, w) in enumerate(zip(rules, weights)) if w > 0.0]
@@ -305,7 +304,10 @@ class Mamdani:
     def _term_strengths(self, firsts: list[float], seconds: list[float]) -> list[float]:
         """For each input pair, the strength of each output term: the largest activation
         ``min(mu_i, mu_j)`` of the fired rules that conclude it, 0 where none does; pair
-        after pair in one list. The inputs must not be NaN."""
+        after pair in one list. The inputs must not be NaN.
+
+        The pairing is :meth:`_fired_rules`', folded into the strengths as the rules are
+        found: building its per-rule lists first would cost the label path a microsecond."""
         first, second, n2 = self.first, self.second, self.shape[1]
         rule_terms, terms = self._rule_terms, len(self.output)
         strengths = [0.0] * (terms * len(firsts))
