@@ -72,7 +72,10 @@ class Component(ABC):
 
     @abstractmethod
     def set_inputs(self, values: np.ndarray) -> None:
-        """Set the connected inputs (order of :meth:`connect_inputs`)."""
+        """Set the connected inputs (order of :meth:`connect_inputs`).
+
+        ``values`` may be a view of the master's row, valid during the call only: copy
+        what is kept."""
 
     @abstractmethod
     def get_outputs(self) -> np.ndarray:

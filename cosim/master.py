@@ -28,6 +28,7 @@ for ``k = 0 .. N-1`` -> ``exchange`` at ``t_N`` -> ``finish``; :func:`simulate` 
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -131,6 +132,22 @@ class _Wiring:
     factor: np.ndarray | None = None  # input = factor * output + shift, where any connection transforms
     shift: np.ndarray | None = None
 
+    def selector(self) -> slice | np.ndarray:
+        """What picks its inputs out of the row: a slice where the sources are consecutive
+        (indexing with it makes a view, half the cost of indexing with the array)."""
+        first = int(self.sources[0]) if len(self.sources) else 0
+        if np.array_equal(self.sources, np.arange(first, first + len(self.sources))):
+            return slice(first, first + len(self.sources))
+        return self.sources
+
+
+def _transformed(set_inputs: Any, factor: np.ndarray, shift: np.ndarray, values: np.ndarray) -> None:
+    set_inputs(values * factor + shift)
+
+
+# (component, is_read, where, call): see FixedStepAlgorithm._plan_transfers
+_Transfer = tuple[Component, bool, Any, Any]
+
 
 class FixedStepAlgorithm:
     """Transfers outputs to inputs and steps the components at a fixed step.
@@ -193,20 +210,48 @@ class FixedStepAlgorithm:
         for c in self.components:
             self.current = c
             c.start(start_time, stop_time)
+        self._plan_transfers()
 
-    def _read(self, c: Component) -> None:
-        w = self.wiring[c.name]
-        self.current = c
-        self.row[w.offset : w.offset + w.size] = c.get_outputs()
+    def _plan_transfers(self) -> None:
+        """Each algorithm's exchange as the list of its transfers, in order, resolved once.
 
-    def _write(self, c: Component) -> None:
-        w = self.wiring[c.name]
-        if len(w.sources):
-            self.current = c
+        A transfer is ``(component, is_read, where, call)``: a read copies ``call()`` (the
+        component's ``get_outputs``) into ``where``, its outputs' view of the row; a write
+        calls ``call(row[where])`` (its ``set_inputs``, scaling and shifting first where a
+        connection says so). Gauss-Seidel: the state-driven components' reads, then each
+        feedthrough component's write and read in schedule order, then the state-driven
+        components' writes. Jacobi: every read, then every write.
+        """
+        row = self.row
+
+        def read(c: Component) -> _Transfer:
+            w = self.wiring[c.name]
+            return c, True, row[w.offset : w.offset + w.size], c.get_outputs
+
+        def write(c: Component) -> _Transfer | None:
+            w = self.wiring[c.name]
+            if not len(w.sources):
+                return None
             if w.factor is None:
-                c.set_inputs(self.row[w.sources])
+                return c, False, w.selector(), c.set_inputs
+            return c, False, w.selector(), functools.partial(_transformed, c.set_inputs, w.factor, w.shift)
+
+        gauss_seidel = [read(c) for c in self.state_driven]
+        for c in self.feedthrough:
+            gauss_seidel += [write(c), read(c)]
+        gauss_seidel += [write(c) for c in self.state_driven]
+        jacobi = [read(c) for c in self.components] + [write(c) for c in self.components]
+        self._gauss_seidel = [t for t in gauss_seidel if t is not None]
+        self._jacobi = [t for t in jacobi if t is not None]
+
+    def _transfer(self, transfers: list[_Transfer]) -> None:
+        row = self.row
+        for c, is_read, where, call in transfers:
+            self.current = c
+            if is_read:
+                where[:] = call()
             else:
-                c.set_inputs(self.row[w.sources] * w.factor + w.shift)
+                call(row[where])
 
     def exchange(self, initial: bool = False) -> np.ndarray:
         """Bring every output and input to the current communication point; return the row.
@@ -220,20 +265,11 @@ class FixedStepAlgorithm:
             passes = len(self.components) if initial else 1
             for _ in range(passes):
                 before = self.row.copy() if initial else None
-                for c in self.components:
-                    self._read(c)
-                for c in self.components:
-                    self._write(c)
+                self._transfer(self._jacobi)
                 if initial and np.array_equal(before, self.row):
                     break
             return self.row
-        for c in self.state_driven:
-            self._read(c)
-        for c in self.feedthrough:
-            self._write(c)
-            self._read(c)
-        for c in self.state_driven:
-            self._write(c)
+        self._transfer(self._gauss_seidel)
         return self.row
 
     def step(self, t: float, h: float) -> None:
