@@ -306,8 +306,10 @@ class RevoluteArm(Plant):
         """Joint torque the actuators deliver: the command ``tau`` limited to +-tau_max, plus
         the disturbance ``tau_dist``."""
         limit = self._tau_max
-        return [(limit if c > limit else -limit if c < -limit else c) + d
-                for c, d in zip(self._tau.tolist(), self._tau_dist.tolist())]
+        tau1, tau2, tau3, dist1, dist2, dist3 = self.u.tolist()  # inputs: tau, then tau_dist
+        return [(limit if tau1 > limit else -limit if tau1 < -limit else tau1) + dist1,
+                (limit if tau2 > limit else -limit if tau2 < -limit else tau2) + dist2,
+                (limit if tau3 > limit else -limit if tau3 < -limit else tau3) + dist3]
 
     def derivatives(self, t: float, x: Sequence[float]) -> list[float]:
         q1, q2, q3, w1, w2, w3 = x
