@@ -18,9 +18,10 @@ behind it too):
     rule (:class:`cosim.fmu_slave.LazyEvaluation`, the same class) so both give identical
     numbers.
 
-Call order (documented for both): ``start(t0)`` -> repeatedly ``set_inputs`` /
-``get_outputs`` / ``do_step`` -> ``text_outputs()`` -> ``close()`` (always, also after an
-error).
+Call order (documented for both): ``start(t0)`` -> optionally ``write_outputs_into(view)``
+-> repeatedly ``set_inputs`` / ``get_outputs`` / ``do_step`` -> ``text_outputs()`` ->
+``close()`` (always, also after an error). An FMU component takes the master's row as the
+buffer its get call fills, so its outputs are not copied again.
 """
 from __future__ import annotations
 
@@ -40,7 +41,7 @@ from plant_models.base import Model
 from cosim.errors import SimulationError
 from cosim.fmu_slave import LazyEvaluation, VariableSpec
 
-__all__ = ["Component", "NativeComponent", "FmuComponent", "FmuCache"]
+__all__ = ["Component", "NativeComponent", "FmuComponent", "FmuCache", "doubles_over"]
 
 
 class Component(ABC):
@@ -85,6 +86,11 @@ class Component(ABC):
     def do_step(self, t: float, h: float) -> None:
         """Advance from ``t`` to ``t + h``."""
 
+    def write_outputs_into(self, view: np.ndarray) -> bool:
+        """Have :meth:`get_outputs` write the outputs into ``view`` (the master's row) from
+        now on, and return it; False where the component cannot, and the master copies."""
+        return False
+
     @abstractmethod
     def text_outputs(self) -> dict[str, str]:
         """Current values of the String outputs."""
@@ -96,6 +102,14 @@ class Component(ABC):
     def diagnostic(self) -> str:
         """What the component last reported as an error (empty if nothing)."""
         return ""
+
+
+def doubles_over(view: np.ndarray, size: int) -> Any | None:
+    """A ctypes array of ``size`` doubles sharing ``view``'s memory, for an FMU to write its
+    outputs into; None unless ``view`` is ``size`` (> 0) contiguous float64 values."""
+    if not size or len(view) != size or view.dtype != np.float64 or not view.flags.c_contiguous:
+        return None
+    return (ctypes.c_double * size).from_buffer(view)
 
 
 class NativeComponent(Component):
@@ -374,6 +388,14 @@ class FmuComponent(Component):
             if status > 1:
                 self._check(status, "fmi2GetReal")
         return self._out_view
+
+    def write_outputs_into(self, view: np.ndarray) -> bool:
+        """fmi2GetReal then fills ``view`` itself: the copy into the row is saved."""
+        buffer = doubles_over(view, self._n_out)
+        if buffer is None:
+            return False
+        self._out_buf, self._out_view = buffer, view
+        return True
 
     def do_step(self, t: float, h: float) -> None:
         self._step_start.value = t

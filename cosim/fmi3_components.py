@@ -48,7 +48,7 @@ import numpy as np
 
 from plant_models.integrators import rk4_step
 
-from cosim.components import Component, FmuCache
+from cosim.components import Component, FmuCache, doubles_over
 from cosim.errors import ConfigurationError, SimulationError
 from cosim.fmu_slave import VariableSpec
 
@@ -403,6 +403,14 @@ class _Fmi3Component(Component):
             if status > 1:
                 self._check(status, "fmi3GetFloat64")
         return self._out_view
+
+    def write_outputs_into(self, view: np.ndarray) -> bool:
+        """fmi3GetFloat64 then fills ``view`` itself: the copy into the row is saved."""
+        buffer = doubles_over(view, self._n_out)
+        if buffer is None:
+            return False
+        self._out_buf, self._out_view = buffer, view
+        return True
 
     def text_outputs(self) -> dict[str, str]:
         if not self.text_output_names or not self._initialized:

@@ -216,8 +216,10 @@ class FixedStepAlgorithm:
         """Each algorithm's exchange as the list of its transfers, in order, resolved once.
 
         A transfer is ``(component, is_read, where, call)``: a read copies ``call()`` (the
-        component's ``get_outputs``) into ``where``, its outputs' view of the row; a write
-        calls ``call(row[where])`` (its ``set_inputs``, scaling and shifting first where a
+        component's ``get_outputs``) into ``where``, its outputs' view of the row, or only
+        calls it where the component writes into that view itself (``where`` is None: an
+        FMU's get call fills the row, see ``Component.write_outputs_into``); a write calls
+        ``call(row[where])`` (its ``set_inputs``, scaling and shifting first where a
         connection says so). Gauss-Seidel: the state-driven components' reads, then each
         feedthrough component's write and read in schedule order, then the state-driven
         components' writes. Jacobi: every read, then every write.
@@ -226,7 +228,8 @@ class FixedStepAlgorithm:
 
         def read(c: Component) -> _Transfer:
             w = self.wiring[c.name]
-            return c, True, row[w.offset : w.offset + w.size], c.get_outputs
+            view = row[w.offset : w.offset + w.size]
+            return c, True, None if c.write_outputs_into(view) else view, c.get_outputs
 
         def write(c: Component) -> _Transfer | None:
             w = self.wiring[c.name]
@@ -248,10 +251,12 @@ class FixedStepAlgorithm:
         row = self.row
         for c, is_read, where, call in transfers:
             self.current = c
-            if is_read:
-                where[:] = call()
-            else:
+            if not is_read:
                 call(row[where])
+            elif where is None:  # the component writes into the row itself
+                call()
+            else:
+                where[:] = call()
 
     def exchange(self, initial: bool = False) -> np.ndarray:
         """Bring every output and input to the current communication point; return the row.
