@@ -208,33 +208,40 @@ class RevoluteArm(Plant):
 
     # -- dynamics terms (also used by controllers holding a nominal copy) ---------------------
     #
-    # D, C and G element by element; the matrix forms below and the scalar hot path
-    # (bias_force, inverse_dynamics, joint_acceleration) are both built from these.
+    # D, C and G element by element, in one function that evaluates each sine and cosine
+    # once; the matrix forms below and the scalar hot path (bias_force, inverse_dynamics,
+    # joint_acceleration) are both built from it.
 
-    def inertia_terms(self, q: Sequence[float]) -> tuple[float, float, float, float]:
-        """The non-zero elements ``(D11, D22, D23, D33)`` of D(q); ``D12 = D13 = 0``."""
-        p = self.p
-        r1 = self._l1 * math.cos(q[1])
-        reach = r1 + self._l2 * math.cos(q[2])
-        d11 = p.J + p.m1 * r1 * r1 + p.m2 * reach * reach
-        return d11, self._m12_l1sq, self._m2_l1l2 * math.cos(q[1] - q[2]), self._m2_l2sq
+    def dynamics_terms(self, q: Sequence[float]) -> tuple[float, ...]:
+        """The elements of D(q), C(q, q') and G(q): ``(D11, D22, D23, D33, a2, a3, b, G2, G3)``.
 
-    def coriolis_terms(self, q: Sequence[float]) -> tuple[float, float, float]:
-        """``(dD11/dth2, dD11/dth3, m2 l1 l2 sin(th2 - th3))``: C(q, q') is linear in q' with these.
-
-        ``C = [[(a2 w2 + a3 w3)/2, a2 w1/2, a3 w1/2], [-a2 w1/2, 0, b w3], [-a3 w1/2, -b w2, 0]]``
-        with ``(a2, a3, b)`` these terms and ``w = q'``.
+        ``D12 = D13 = 0`` and ``G1 = 0``. C(q, q') is linear in ``w = q'`` with
+        ``a2 = dD11/dth2``, ``a3 = dD11/dth3`` and ``b = m2 l1 l2 sin(th2 - th3)``:
+        ``C = [[(a2 w2 + a3 w3)/2, a2 w1/2, a3 w1/2], [-a2 w1/2, 0, b w3], [-a3 w1/2, -b w2, 0]]``.
+        G = dP/dq.
         """
         p = self.p
         c2, s2, c3, s3 = math.cos(q[1]), math.sin(q[1]), math.cos(q[2]), math.sin(q[2])
-        reach = self._l1 * c2 + self._l2 * c3
+        r1 = self._l1 * c2
+        reach = r1 + self._l2 * c3
+        d11 = p.J + p.m1 * r1 * r1 + p.m2 * reach * reach
+        d23 = self._m2_l1l2 * math.cos(q[1] - q[2])
         a2 = -2.0 * self._l1 * s2 * (p.m1 * self._l1 * c2 + p.m2 * reach)
         a3 = -2.0 * p.m2 * reach * self._l2 * s3
-        return a2, a3, self._m2_l1l2 * math.sin(q[1] - q[2])
+        b = self._m2_l1l2 * math.sin(q[1] - q[2])
+        return d11, self._m12_l1sq, d23, self._m2_l2sq, a2, a3, b, self._g2 * c2, self._g3 * c3
 
-    def gravity_terms(self, q: Sequence[float]) -> tuple[float, float]:
-        """The non-zero elements ``(G2, G3)`` of G(q) = dP/dq; ``G1 = 0``."""
-        return self._g2 * math.cos(q[1]), self._g3 * math.cos(q[2])
+    def inertia_terms(self, q: Sequence[float]) -> tuple[float, ...]:
+        """The non-zero elements ``(D11, D22, D23, D33)`` of D(q)."""
+        return self.dynamics_terms(q)[:4]
+
+    def coriolis_terms(self, q: Sequence[float]) -> tuple[float, ...]:
+        """``(a2, a3, b)``: C(q, q') is linear in q' with these (see :meth:`dynamics_terms`)."""
+        return self.dynamics_terms(q)[4:7]
+
+    def gravity_terms(self, q: Sequence[float]) -> tuple[float, ...]:
+        """The non-zero elements ``(G2, G3)`` of G(q) = dP/dq."""
+        return self.dynamics_terms(q)[7:]
 
     def mass_matrix(self, q: Sequence[float]) -> np.ndarray:
         """Inertia matrix D(q), symmetric positive definite (D12 = D13 = 0)."""
@@ -259,21 +266,25 @@ class RevoluteArm(Plant):
         """Viscous friction torque Fv q'."""
         return self._fv * np.asarray(qd, dtype=float)
 
-    def bias_force(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
-        """``C(q, q') q' + G(q) + Fv q'``: the joint torque at zero acceleration."""
-        a2, a3, b = self.coriolis_terms(q)
-        g2, g3 = self.gravity_terms(q)
+    def _bias(self, terms: tuple[float, ...], qd: Sequence[float]) -> list[float]:
+        """``C q' + G + Fv q'`` from :meth:`dynamics_terms`' ``terms``."""
+        a2, a3, b, g2, g3 = terms[4:]
         w1, w2, w3 = qd
         fv1, fv2, fv3 = self._fv_terms
         return [(a2 * w2 + a3 * w3) * w1 + fv1 * w1,
                 -0.5 * a2 * w1 * w1 + b * w3 * w3 + g2 + fv2 * w2,
                 -0.5 * a3 * w1 * w1 - b * w2 * w2 + g3 + fv3 * w3]
 
+    def bias_force(self, q: Sequence[float], qd: Sequence[float]) -> list[float]:
+        """``C(q, q') q' + G(q) + Fv q'``: the joint torque at zero acceleration."""
+        return self._bias(self.dynamics_terms(q), qd)
+
     def inverse_dynamics(self, q: Sequence[float], qd: Sequence[float],
                          qdd: Sequence[float]) -> list[float]:
         """``tau = D(q) q'' + C(q, q') q' + G(q) + Fv q'``."""
-        d11, d22, d23, d33 = self.inertia_terms(q)
-        b1, b2, b3 = self.bias_force(q, qd)
+        terms = self.dynamics_terms(q)
+        d11, d22, d23, d33 = terms[:4]
+        b1, b2, b3 = self._bias(terms, qd)
         a1, a2, a3 = qdd
         return [d11 * a1 + b1, d22 * a2 + d23 * a3 + b2, d23 * a2 + d33 * a3 + b3]
 
@@ -296,8 +307,9 @@ class RevoluteArm(Plant):
     def joint_acceleration(self, q: Sequence[float], qd: Sequence[float],
                            torque: Sequence[float]) -> list[float]:
         """q'' from ``D q'' = torque - C q' - G - Fv q'`` (D is block diagonal: 1 + 2x2)."""
-        d11, d22, d23, d33 = self.inertia_terms(q)
-        b1, b2, b3 = self.bias_force(q, qd)
+        terms = self.dynamics_terms(q)
+        d11, d22, d23, d33 = terms[:4]
+        b1, b2, b3 = self._bias(terms, qd)
         f1, f2, f3 = torque[0] - b1, torque[1] - b2, torque[2] - b3
         det = d22 * d33 - d23 * d23
         return [f1 / d11, (d33 * f2 - d23 * f3) / det, (d22 * f3 - d23 * f2) / det]
