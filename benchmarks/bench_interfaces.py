@@ -73,6 +73,9 @@ class TimedComponent(Component):
         self.inner.do_step(t, h)
         self.seconds += time.perf_counter() - started
 
+    def write_outputs_into(self, view: np.ndarray) -> bool:
+        return self.inner.write_outputs_into(view)  # the path the master takes without the timer
+
     def text_outputs(self) -> dict[str, str]:
         return self.inner.text_outputs()
 

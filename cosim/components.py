@@ -19,9 +19,11 @@ behind it too):
     numbers.
 
 Call order (documented for both): ``start(t0)`` -> optionally ``write_outputs_into(view)``
--> repeatedly ``set_inputs`` / ``get_outputs`` / ``do_step`` -> ``text_outputs()`` ->
-``close()`` (always, also after an error). An FMU component takes the master's row as the
-buffer its get call fills, so its outputs are not copied again.
+(again after every ``start``, which drops it) -> repeatedly ``set_inputs`` /
+``get_outputs`` / ``do_step`` -> ``text_outputs()`` -> ``close()`` (always, also after an
+error). An FMU component takes the master's row as the buffer its get call fills, so its
+outputs are not copied again; the values ``set_inputs`` receives may be a view of that
+row, valid during the call only.
 """
 from __future__ import annotations
 
@@ -41,7 +43,7 @@ from plant_models.base import Model
 from cosim.errors import SimulationError
 from cosim.fmu_slave import LazyEvaluation, VariableSpec
 
-__all__ = ["Component", "NativeComponent", "FmuComponent", "FmuCache", "doubles_over"]
+__all__ = ["Component", "BufferedOutputs", "NativeComponent", "FmuComponent", "FmuCache"]
 
 
 class Component(ABC):
@@ -87,8 +89,9 @@ class Component(ABC):
         """Advance from ``t`` to ``t + h``."""
 
     def write_outputs_into(self, view: np.ndarray) -> bool:
-        """Have :meth:`get_outputs` write the outputs into ``view`` (the master's row) from
-        now on, and return it; False where the component cannot, and the master copies."""
+        """Have :meth:`get_outputs` write the outputs into ``view`` (a writable slice of the
+        master's row) and return ``view``, until the next :meth:`start`. True if it will;
+        False where the component cannot, and the master copies what it returns."""
         return False
 
     @abstractmethod
@@ -104,12 +107,21 @@ class Component(ABC):
         return ""
 
 
-def doubles_over(view: np.ndarray, size: int) -> Any | None:
-    """A ctypes array of ``size`` doubles sharing ``view``'s memory, for an FMU to write its
-    outputs into; None unless ``view`` is ``size`` (> 0) contiguous float64 values."""
-    if not size or len(view) != size or view.dtype != np.float64 or not view.flags.c_contiguous:
-        return None
-    return (ctypes.c_double * size).from_buffer(view)
+class BufferedOutputs(Component):
+    """A component whose get call fills ``_out_buf``, a ctypes array of its ``_n_out`` Real
+    outputs, returned by :meth:`get_outputs` as the numpy view ``_out_view`` (the FMU
+    components; ``start`` builds both). It takes the master's row as that buffer."""
+
+    _n_out: int
+    _out_buf: Any
+    _out_view: np.ndarray
+
+    def write_outputs_into(self, view: np.ndarray) -> bool:
+        """The get call then fills ``view`` itself: the copy into the row is saved."""
+        if not self._n_out or len(view) != self._n_out or view.dtype != np.float64 or not view.flags.c_contiguous:
+            return False
+        self._out_buf, self._out_view = (ctypes.c_double * self._n_out).from_buffer(view), view
+        return True
 
 
 class NativeComponent(Component):
@@ -225,7 +237,7 @@ def _is_python_fmu(description: Any) -> bool:
     return "pythonfmu" in (description.generationTool or "").lower()
 
 
-class FmuComponent(Component):
+class FmuComponent(BufferedOutputs):
     """An FMI 2.0 co-simulation FMU driven through fmpy (ctypes)."""
 
     def __init__(self, name: str, variables: dict[str, VariableSpec], path: Path,
@@ -388,14 +400,6 @@ class FmuComponent(Component):
             if status > 1:
                 self._check(status, "fmi2GetReal")
         return self._out_view
-
-    def write_outputs_into(self, view: np.ndarray) -> bool:
-        """fmi2GetReal then fills ``view`` itself: the copy into the row is saved."""
-        buffer = doubles_over(view, self._n_out)
-        if buffer is None:
-            return False
-        self._out_buf, self._out_view = buffer, view
-        return True
 
     def do_step(self, t: float, h: float) -> None:
         self._step_start.value = t

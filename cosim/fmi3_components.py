@@ -1,8 +1,10 @@
 """Master components for FMI 3.0 FMUs: co-simulation, and model exchange integrated by the master.
 
 Both sit behind the master's narrow seam (:class:`cosim.components.Component`):
-``connect_inputs / start / set_inputs / get_outputs / do_step / text_outputs / close /
-diagnostic``, with ``output_names``, ``variables`` and ``feedthrough``.
+``connect_inputs / start / write_outputs_into / set_inputs / get_outputs / do_step /
+text_outputs / close / diagnostic``, with ``output_names``, ``variables`` and
+``feedthrough``; both take the master's row as their outputs' buffer
+(:class:`cosim.components.BufferedOutputs`).
 
 :class:`Fmi3CoSimulationComponent`
     An FMI 3.0 co-simulation FMU: ``fmi3SetFloat64`` / ``fmi3GetFloat64`` /
@@ -48,7 +50,7 @@ import numpy as np
 
 from plant_models.integrators import rk4_step
 
-from cosim.components import Component, FmuCache, doubles_over
+from cosim.components import BufferedOutputs, Component, FmuCache
 from cosim.errors import ConfigurationError, SimulationError
 from cosim.fmu_slave import VariableSpec
 
@@ -278,7 +280,7 @@ def interfaces_of(path: Path) -> tuple[str, ...]:
 
 # -- components ----------------------------------------------------------------------------------
 
-class _Fmi3Component(Component):
+class _Fmi3Component(BufferedOutputs):
     """What both FMI 3.0 components share: logging, parameters, input/output transfer."""
 
     interface = ""
@@ -403,14 +405,6 @@ class _Fmi3Component(Component):
             if status > 1:
                 self._check(status, "fmi3GetFloat64")
         return self._out_view
-
-    def write_outputs_into(self, view: np.ndarray) -> bool:
-        """fmi3GetFloat64 then fills ``view`` itself: the copy into the row is saved."""
-        buffer = doubles_over(view, self._n_out)
-        if buffer is None:
-            return False
-        self._out_buf, self._out_view = buffer, view
-        return True
 
     def text_outputs(self) -> dict[str, str]:
         if not self.text_output_names or not self._initialized:

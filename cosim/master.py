@@ -33,7 +33,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, Sequence
+from typing import Any, NamedTuple, Protocol, Sequence
 
 import numpy as np
 
@@ -145,8 +145,13 @@ def _transformed(set_inputs: Any, factor: np.ndarray, shift: np.ndarray, values:
     set_inputs(values * factor + shift)
 
 
-# (component, is_read, where, call): see FixedStepAlgorithm._plan_transfers
-_Transfer = tuple[Component, bool, Any, Any]
+class _Transfer(NamedTuple):
+    """One read or write of an exchange; see :meth:`FixedStepAlgorithm._plan_transfers`."""
+
+    component: Component
+    is_read: bool
+    where: Any  # a read: its outputs' view of the row, or None; a write: the selector of its sources
+    call: Any  # a read: get_outputs; a write: set_inputs (scaling and shifting first where asked)
 
 
 class FixedStepAlgorithm:
@@ -215,35 +220,33 @@ class FixedStepAlgorithm:
     def _plan_transfers(self) -> None:
         """Each algorithm's exchange as the list of its transfers, in order, resolved once.
 
-        A transfer is ``(component, is_read, where, call)``: a read copies ``call()`` (the
-        component's ``get_outputs``) into ``where``, its outputs' view of the row, or only
-        calls it where the component writes into that view itself (``where`` is None: an
-        FMU's get call fills the row, see ``Component.write_outputs_into``); a write calls
-        ``call(row[where])`` (its ``set_inputs``, scaling and shifting first where a
-        connection says so). Gauss-Seidel: the state-driven components' reads, then each
-        feedthrough component's write and read in schedule order, then the state-driven
-        components' writes. Jacobi: every read, then every write.
+        A read copies ``call()`` (the component's ``get_outputs``) into ``where``, its
+        outputs' view of the row, or only calls it where the component writes into that view
+        itself (``where`` is None: an FMU's get call fills the row, see
+        ``Component.write_outputs_into``); a write calls ``call(row[where])`` (its
+        ``set_inputs``, scaling and shifting first where a connection says so).
+        Gauss-Seidel: the state-driven components' reads, then each feedthrough component's
+        write and read in schedule order, then the state-driven components' writes. Jacobi:
+        every read, then every write. Each component's read is decided once, for both.
         """
         row = self.row
-
-        def read(c: Component) -> _Transfer:
+        reads: dict[str, _Transfer] = {}
+        writes: dict[str, _Transfer] = {}
+        for c in self.components:
             w = self.wiring[c.name]
             view = row[w.offset : w.offset + w.size]
-            return c, True, None if c.write_outputs_into(view) else view, c.get_outputs
+            fills_the_row = c.write_outputs_into(view)
+            reads[c.name] = _Transfer(c, True, None if fills_the_row else view, c.get_outputs)
+            if len(w.sources):
+                call = c.set_inputs if w.factor is None else functools.partial(
+                    _transformed, c.set_inputs, w.factor, w.shift)
+                writes[c.name] = _Transfer(c, False, w.selector(), call)
 
-        def write(c: Component) -> _Transfer | None:
-            w = self.wiring[c.name]
-            if not len(w.sources):
-                return None
-            if w.factor is None:
-                return c, False, w.selector(), c.set_inputs
-            return c, False, w.selector(), functools.partial(_transformed, c.set_inputs, w.factor, w.shift)
-
-        gauss_seidel = [read(c) for c in self.state_driven]
+        gauss_seidel = [reads[c.name] for c in self.state_driven]
         for c in self.feedthrough:
-            gauss_seidel += [write(c), read(c)]
-        gauss_seidel += [write(c) for c in self.state_driven]
-        jacobi = [read(c) for c in self.components] + [write(c) for c in self.components]
+            gauss_seidel += [writes.get(c.name), reads[c.name]]
+        gauss_seidel += [writes.get(c.name) for c in self.state_driven]
+        jacobi = [reads[c.name] for c in self.components] + [writes.get(c.name) for c in self.components]
         self._gauss_seidel = [t for t in gauss_seidel if t is not None]
         self._jacobi = [t for t in jacobi if t is not None]
 

@@ -280,7 +280,7 @@ def jacobi_from_zero_inputs(monkeypatch) -> None:
         if not getattr(self, "_zero_inputs_pending", False):
             return original_exchange(self, initial)
         self._zero_inputs_pending = False
-        self._transfer([t for t in self._jacobi if t[1]])  # the Jacobi exchange's reads only
+        self._transfer([t for t in self._jacobi if t.is_read])  # the Jacobi exchange's reads only
         for c in self.components:
             if len(self.wiring[c.name].sources):
                 c.set_inputs(np.zeros(len(self.wiring[c.name].sources)))

@@ -28,6 +28,29 @@ def linear_step_system(algorithm="gauss-seidel", step=1e-3, stop=2.0, force=3.0)
     })
 
 
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("backend", ["native", "fmu"])
+def test_inputs_from_scattered_and_repeated_sources_reach_the_right_inputs(backend, algorithm, fmu_dir):
+    """Free unit masses at rest driven by a source held at (1, 2, 3) from t = 0, wired out of
+    order and with one output feeding two inputs: tau = (q_ref[3], q_ref[1], q_ref[1]) =
+    (3, 1, 1), so q_i = tau_i t^2 / 2 (RK4 is exact on it). Under Jacobi the first step still
+    sees the consistent initial exchange. The master must pick scattered sources from the
+    row element by element (a slice serves only sources that are consecutive)."""
+    system = system_from_dict({
+        "experiment": {"step": 0.01, "stop_time": 0.5, "algorithm": algorithm},
+        "components": {
+            "ref": {"model": "joint_reference_3", "parameters": {"profile": "step", "q1": [1.0, 2.0, 3.0]}},
+            "plant": {"model": "mass_spring_damper_3"},
+        },
+        "connections": {"ref.q_ref[3]": "plant.tau[1]", "ref.q_ref[1]": ["plant.tau[2]", "plant.tau[3]"]},
+    })
+    recording = simulate(system, backend=backend, fmu_dir=fmu_dir)
+    assert recording.completed, recording.error
+    t = recording.time
+    q = recording.values[:, [recording.columns.index(f"plant.q[{i}]") for i in (1, 2, 3)]]
+    np.testing.assert_allclose(q, np.outer(t**2 / 2, [3.0, 1.0, 1.0]), rtol=0, atol=1e-12)
+
+
 @pytest.mark.parametrize("backend", ["native", "fmu"])
 def test_open_loop_linear_plant_matches_closed_form(backend, fmu_dir):
     force = 3.0
