@@ -142,6 +142,10 @@ def inverse_kinematics(p: np.ndarray, l1: float, l2: float, elbow: str = "up") -
     return np.stack([th1, th2, th2 + relative], axis=-1)
 
 
+# (D11, D22, D23, D33, a2, a3, b, G2, G3): see RevoluteArm.dynamics_terms
+DynamicsTerms = tuple[float, float, float, float, float, float, float, float, float]
+
+
 class RevoluteArm(Plant):
     """Torque-driven 3-joint revolute arm of 003 ch. 2 with the ch. 5 parameters.
 
@@ -195,7 +199,6 @@ class RevoluteArm(Plant):
         self._g3 = p.m2 * p.g * p.l2
         self._fv = np.array(p.fv, dtype=float)
         self._fv_terms = self._fv.tolist()
-        self._tau = self.input.get("tau")
         self._tau_max = getattr(p, "tau_max", math.inf)  # the DC-motor arm limits voltages instead
         self._tau_dist = self.input["tau_dist"]
 
@@ -212,7 +215,7 @@ class RevoluteArm(Plant):
     # once; the matrix forms below and the scalar hot path (bias_force, inverse_dynamics,
     # joint_acceleration) are both built from it.
 
-    def dynamics_terms(self, q: Sequence[float]) -> tuple[float, ...]:
+    def dynamics_terms(self, q: Sequence[float]) -> DynamicsTerms:
         """The elements of D(q), C(q, q') and G(q): ``(D11, D22, D23, D33, a2, a3, b, G2, G3)``.
 
         ``D12 = D13 = 0`` and ``G1 = 0``. C(q, q') is linear in ``w = q'`` with
@@ -231,15 +234,15 @@ class RevoluteArm(Plant):
         b = self._m2_l1l2 * math.sin(q[1] - q[2])
         return d11, self._m12_l1sq, d23, self._m2_l2sq, a2, a3, b, self._g2 * c2, self._g3 * c3
 
-    def inertia_terms(self, q: Sequence[float]) -> tuple[float, ...]:
+    def inertia_terms(self, q: Sequence[float]) -> tuple[float, float, float, float]:
         """The non-zero elements ``(D11, D22, D23, D33)`` of D(q)."""
         return self.dynamics_terms(q)[:4]
 
-    def coriolis_terms(self, q: Sequence[float]) -> tuple[float, ...]:
+    def coriolis_terms(self, q: Sequence[float]) -> tuple[float, float, float]:
         """``(a2, a3, b)``: C(q, q') is linear in q' with these (see :meth:`dynamics_terms`)."""
         return self.dynamics_terms(q)[4:7]
 
-    def gravity_terms(self, q: Sequence[float]) -> tuple[float, ...]:
+    def gravity_terms(self, q: Sequence[float]) -> tuple[float, float]:
         """The non-zero elements ``(G2, G3)`` of G(q) = dP/dq."""
         return self.dynamics_terms(q)[7:]
 
@@ -266,7 +269,7 @@ class RevoluteArm(Plant):
         """Viscous friction torque Fv q'."""
         return self._fv * np.asarray(qd, dtype=float)
 
-    def _bias(self, terms: tuple[float, ...], qd: Sequence[float]) -> list[float]:
+    def _bias(self, terms: DynamicsTerms, qd: Sequence[float]) -> list[float]:
         """``C q' + G + Fv q'`` from :meth:`dynamics_terms`' ``terms``."""
         a2, a3, b, g2, g3 = terms[4:]
         w1, w2, w3 = qd
@@ -334,7 +337,8 @@ class RevoluteArm(Plant):
 
     def advance(self, t: float, dt: float) -> None:
         limit = self._tau_max
-        self.saturation[:] = [abs(command) > limit for command in self._tau.tolist()]
+        tau1, tau2, tau3 = self.u.tolist()[:3]  # the commands, read as applied_torque reads them
+        self.saturation[:] = [abs(tau1) > limit, abs(tau2) > limit, abs(tau3) > limit]
         super().advance(t, dt)
 
 
@@ -400,6 +404,11 @@ class RevoluteArmDC(RevoluteArm):
         """Motor voltages: the command ``v`` limited to +-Vmax."""
         limit = self.p.Vmax
         return [limit if v > limit else -limit if v < -limit else v for v in self._v.tolist()]
+
+    def applied_torque(self) -> list[float]:
+        """Not an input here: the motors' torque ``n Kt i`` depends on the currents, which are
+        states (see :meth:`derivatives`)."""
+        raise TypeError(f"{self.name} is driven by voltages; its joint torque n Kt i is a state")
 
     def derivatives(self, t: float, x: Sequence[float]) -> list[float]:
         p = self.p
