@@ -133,9 +133,10 @@ class _Wiring:
     shift: np.ndarray | None = None
 
     def selector(self) -> slice | np.ndarray:
-        """What picks its inputs out of the row: a slice where the sources are consecutive
-        (indexing with it makes a view, half the cost of indexing with the array)."""
-        first = int(self.sources[0]) if len(self.sources) else 0
+        """What picks its (connected, so at least one) inputs out of the row: a slice where
+        the sources are consecutive (indexing with it makes a view, half the cost of
+        indexing with the array)."""
+        first = int(self.sources[0])
         if np.array_equal(self.sources, np.arange(first, first + len(self.sources))):
             return slice(first, first + len(self.sources))
         return self.sources
