@@ -138,11 +138,14 @@ def _worker(fmu_dir: Path, steps: int) -> None:
     from cosim.catalog import get_model
     from cosim.export import ensure_fmus
     from cosim.scenario import load_scenario
-    from cosim.system import ComponentSpec, component_variables
+    from cosim.system import ComponentSpec, component_variables, system_from_dict
 
     scenario, case = SEED004
-    system = load_scenario(scenario).cases[case].system
-    system = system.with_experiment(stop_time=system.start_time + steps * system.step)
+    loaded = load_scenario(scenario).cases[case]
+    data = loaded.data if hasattr(loaded, "data") else loaded.system  # a dict before the loader (f59432c)
+    first = system_from_dict(data)
+    data["experiment"]["stop_time"] = first.start_time + steps * first.step
+    system = system_from_dict(data)
     h = float(system.step)
     rows, input_names = _replay_inputs(system, steps)
     paths = ensure_fmus([*(s.model for s in system.components.values()), "mass_spring_damper_3"], fmu_dir)
