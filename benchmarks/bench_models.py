@@ -5,7 +5,7 @@ Rerun (from the root of a robocosim checkout, with its virtual environment)::
     python benchmarks/bench_models.py                    # before = merge base of HEAD and main
     python benchmarks/bench_models.py --before-rev f59432c --reps 5
     python benchmarks/bench_models.py --before /tmp/perf-before   # an existing copy of the old tree
-    python benchmarks/bench_models.py --breakdown        # per-model time per step, this tree only
+    python benchmarks/bench_models.py --breakdown        # per-call time of each model, this tree only
     python benchmarks/bench_models.py --before-rev f59432c --fmu   # the FMU backend too
     python benchmarks/bench_models.py --before-rev 89c8dd8 --fmu --reps 7 --cases "seed004 sim1"
 
@@ -45,6 +45,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import timeit
 from pathlib import Path
 
 import numpy as np
@@ -122,36 +123,51 @@ def bare_loop(system):
             for m in everything:
                 m.advance(t, h)
 
+    run.models = models
     return run, n
 
 
+def _per_call(function, number: int = 20_000, repeats: int = 5) -> float:
+    """Best CPU seconds per call of ``function()`` over ``repeats`` rounds of ``number`` calls."""
+    return min(timeit.repeat(function, number=number, repeat=repeats, timer=time.process_time)) / number
+
+
 def breakdown() -> None:
-    """Where a bare-loop step of each case goes: CPU time per step of each model's evaluate
-    and advance (the rest is the loop and the copies between models), this tree only."""
+    """Where a bare-loop step of each case goes, this tree only: each model's ``evaluate`` and
+    ``advance`` timed per call (``timeit``, one process) after the case has run, so that
+    inputs and states are the closed loop's; for a plant also one derivative evaluation and
+    its stepper with a derivative that returns zeros: the integrator's own arithmetic (all
+    four stages of RK4; the trapezoidal rule then stops after one iteration, where the
+    plants take two to four). The rest of the bare step is the loop and the copies between
+    models."""
+    from plant_models.base import Plant
+
     for label, (scenario, case, stop_time) in SIMULATION_CASES.items():
         system = _system(scenario, case, stop_time)
         run, steps = bare_loop(system)
-        spent: dict[str, float] = {}
-        for cell in run.__closure__:
-            if isinstance(cell.cell_contents, dict) and all(hasattr(m, "advance") for m in cell.cell_contents.values()):
-                for name, model in cell.cell_contents.items():
-                    for method in ("evaluate", "advance"):
-                        key = f"{name}.{method}"
-                        spent[key] = 0.0
-                        original = getattr(model, method)
-
-                        def timed(*args, original=original, key=key):
-                            started = time.process_time()
-                            original(*args)
-                            spent[key] += time.process_time() - started
-
-                        setattr(model, method, timed)
         started = time.process_time()
         run()
         total = time.process_time() - started
-        print(f"{label}: {total / steps * 1e6:.1f} us/step in the bare loop")
-        for key, seconds in spent.items():
-            print(f"  {key:18s} {seconds / steps * 1e6:7.1f} us/step")
+        print(f"{label}: {total / steps * 1e6:.1f} us/step in the bare loop; per call:")
+        h = float(system.step)
+        t = float(system.start_time) + (steps - 1) * h
+        for name, model in run.models.items():
+            state = model.get_state()
+
+            def advance(model=model, state=state) -> None:
+                model.advance(t, h)
+                model.set_state(state)
+
+            restore = _per_call(lambda model=model, state=state: model.set_state(state))
+            print(f"  {name + '.evaluate':30s} {_per_call(lambda model=model: model.evaluate(t)) * 1e6:7.2f} us")
+            print(f"  {name + '.advance':30s} {(_per_call(advance) - restore) * 1e6:7.2f} us")
+            if isinstance(model, Plant):
+                x, substeps = model.x.tolist(), model.p.substeps
+                zeros = [0.0] * len(x)
+                integrator = _per_call(lambda: model._step(lambda t, x: zeros, t, x, h / substeps))
+                print(f"    {'one derivative':28s} {_per_call(lambda: model.derivatives(t, x)) * 1e6:7.2f} us")
+                print(f"    {model.p.integrator + ', zero derivative':28s} {integrator * 1e6:7.2f} us"
+                      f" per substep, {substeps} substep(s)")
 
 
 class _StepClock:
@@ -281,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--before-rev", help="git revision of the 'before' tree (default: merge base with main)")
     parser.add_argument("--before", type=Path, help="an existing copy of the 'before' tree")
     parser.add_argument("--breakdown", action="store_true",
-                        help="only: time per step of each model in the bare loop (this tree)")
+                        help="only: time per call of each model's evaluate and advance (this tree)")
     parser.add_argument("--fmu", action="store_true",
                         help="also the FMU backend (CPU time per step, FMU loading excluded)")
     parser.add_argument("--cases", nargs="+", metavar="CASE",
