@@ -21,8 +21,14 @@ class Controller(Model):
     feedthrough = True
 
 
-def tracking_inputs(n: int, unit: str | tuple[str, ...] = "rad") -> tuple[Port, ...]:
-    """The standard inputs of a joint-space tracking controller (DESIGN.md contract)."""
+def tracking_inputs(n: int, unit: str | tuple[str, ...] = "rad",
+                    position: float | tuple[float, ...] = 0.0) -> tuple[Port, ...]:
+    """The standard inputs of a joint-space tracking controller (DESIGN.md contract).
+
+    ``position`` is the start value of ``q_ref`` and ``q`` (velocities and accelerations
+    start at 0): before its inputs are set, the controller sees its plant at rest there and
+    is asked to hold it.
+    """
 
     def derived(suffix: str) -> str | tuple[str, ...]:
         if isinstance(unit, tuple):
@@ -30,10 +36,10 @@ def tracking_inputs(n: int, unit: str | tuple[str, ...] = "rad") -> tuple[Port, 
         return unit + suffix
 
     return (
-        Port("q_ref", n, unit, "desired joint position"),
+        Port("q_ref", n, unit, "desired joint position", start=position),
         Port("qd_ref", n, derived("/s"), "desired joint velocity"),
         Port("qdd_ref", n, derived("/s2"), "desired joint acceleration"),
-        Port("q", n, unit, "measured joint position"),
+        Port("q", n, unit, "measured joint position", start=position),
         Port("qd", n, derived("/s"), "measured joint velocity"),
     )
 
@@ -56,11 +62,15 @@ def joint_ports(plant: type[Plant], command: str = "tau") -> tuple[tuple[Port, .
     """Tracking inputs and the command output of a controller for ``plant``.
 
     Sizes and units follow the plant's ``q`` output and its ``command`` input
-    (``tau``, ``v`` or ``F``).
+    (``tau``, ``v`` or ``F``). The positions start at the plant's default initial position
+    ``q0``: an engine's first exchange reads a controller before it has set its inputs
+    (Jacobi, libcosim, ecos), and a controller that only accepts positions in the plant's
+    working range (the continuum robot's) must be able to answer it.
     """
     q_port = next(p for p in plant.outputs if p.name == "q")
     cmd_port = next(p for p in plant.inputs if p.name == command)
-    return tracking_inputs(q_port.size, q_port.unit), Port(
+    q0 = next((p.default for p in plant.parameters if p.name == "q0"), 0.0)
+    return tracking_inputs(q_port.size, q_port.unit, position=q0), Port(
         command, cmd_port.size, cmd_port.unit, f"commanded {cmd_port.description}")
 
 

@@ -103,7 +103,7 @@ def variable_layout(model_class: type) -> list[VariableSpec]:
     for port in model_class.inputs:
         for k, scalar in enumerate(port.scalar_names()):
             add(name=scalar, type="Real", causality="input", variability="continuous",
-                start=float(port.start), unit=port.unit_of(k), description=port.description,
+                start=port.start_of(k), unit=port.unit_of(k), description=port.description,
                 role="input", owner=port.name, index=k)
     for port in model_class.outputs:
         for k, scalar in enumerate(port.scalar_names()):

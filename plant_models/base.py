@@ -128,21 +128,30 @@ class Port:
         SI unit, or one unit per element (``("rad", "rad", "m")`` for a SCARA).
     description : str
         One line for modelDescription.xml.
-    start : float
-        Value of an input that nothing is connected to.
+    start : float or tuple of float
+        Value of an input before anything sets it (the FMI start value): what it holds when
+        nothing is connected, and what an engine's first exchange reads the model with. A
+        tuple gives one value per element.
     """
 
     name: str
     size: int
     unit: str | tuple[str, ...] = ""
     description: str = ""
-    start: float = 0.0
+    start: float | tuple[float, ...] = 0.0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.start, tuple) and len(self.start) != self.size:
+            raise ValueError(f"port {self.name}: {len(self.start)} start values for {self.size} elements")
 
     def scalar_names(self) -> list[str]:
         return scalar_names(self.name, (self.size,))
 
     def unit_of(self, index: int) -> str:
         return self.unit[index] if isinstance(self.unit, tuple) else self.unit
+
+    def start_of(self, index: int) -> float:
+        return float(self.start[index] if isinstance(self.start, tuple) else self.start)
 
 
 @dataclass(frozen=True)
@@ -248,7 +257,7 @@ class Model:
 
     def __init__(self, **values: Any) -> None:
         self.p = SimpleNamespace(**self._validated(values))
-        self.u = np.array([port.start for port in self.inputs for _ in range(port.size)], dtype=float)
+        self.u = np.array([port.start_of(k) for port in self.inputs for k in range(port.size)], dtype=float)
         self.y = np.zeros(sum(port.size for port in self.outputs))
         self._bind_views()
         self.setup()

@@ -124,6 +124,32 @@ def test_gauss_seidel_differs_from_jacobi_by_one_step_of_delay(exported, fmu_dir
     assert 1.6 < differences[2e-3] / differences[1e-3] < 2.4  # first order in h
 
 
+
+CONTINUUM_Q = [f"plant.q[{i}]" for i in range(1, 7)]
+CONTINUUM_STEPS = 200  # 0.2 s
+
+
+@pytest.fixture(scope="module")
+def continuum_exported(fmu_dir, tmp_path_factory):
+    """Seed 001's BSC as export-ssp writes it, and our Jacobi on it."""
+    path = export_scenario_ssp("seed001_continuum", "bsc", [], tmp_path_factory.mktemp("continuum") / "bsc.ssp",
+                               fmu_dir=fmu_dir, stop_time=CONTINUUM_STEPS * STEP)
+    return path, run_robocosim(path, STEP, CONTINUUM_STEPS, CONTINUUM_Q)
+
+
+@pytest.mark.parametrize("engine", ["libcosim", "ecos"])
+def test_a_continuum_ssp_runs_in_other_engines_as_our_jacobi(engine, continuum_exported):
+    """libcosim and ecos read the controller at its start values in their first exchange; the
+    continuum controllers refuse positions outside the robot's working range, so those start at
+    the robot's default position. Before, libcosim stopped at t0 and ecos recorded NaN."""
+    need(engine)
+    path, ours = continuum_exported
+    theirs = engines.RUNNERS[engine](path, STEP, CONTINUUM_STEPS, CONTINUUM_Q)
+    assert np.isfinite(theirs.values).all()
+    assert max_difference(theirs.values, ours.values) <= SAME_ALGORITHM
+    assert np.ptp(ours["plant.q[1]"]) > 1e-3  # the robot moved: the comparison means something
+
+
 @pytest.fixture(scope="module")
 def pendulum_ssp(tmp_path_factory):
     directory = tmp_path_factory.mktemp("pendulum")

@@ -204,3 +204,22 @@ def test_model_description_lists_every_parameter_with_its_start(fmu_dir):
     params = {v.get("name"): v for v in root.iter("ScalarVariable") if v.get("causality") == "parameter"}
     assert {"Kp[1]", "Kd[3]", "Ki[2]", "saturate", "u_max[1]"} <= set(params)
     assert params["saturate"].find("Boolean").get("start") == "false"
+
+
+def test_inputs_declare_their_start_values_element_by_element(fmu_dir):
+    """A continuum controller's positions start at the robot's default q0 (in its working
+    range), velocities at 0; a start tuple of the wrong length is refused."""
+    from plant_models.base import Port
+    from plant_models.continuum import Continuum
+
+    with zipfile.ZipFile(fmu_path("continuum_backstepping", fmu_dir)) as fmu:
+        root = ET.fromstring(fmu.read("modelDescription.xml"))
+    start = {v.get("name"): float(v.find("Real").get("start")) for v in root.iter("ScalarVariable")
+             if v.get("causality") == "input"}
+    q0 = Continuum.parameter("q0").scalar_defaults()
+    for prefix in ("q_ref", "q"):
+        assert [start[f"{prefix}[{i}]"] for i in range(1, 7)] == q0
+    for prefix in ("qd_ref", "qdd_ref", "qd"):
+        assert [start[f"{prefix}[{i}]"] for i in range(1, 7)] == [0.0] * 6
+    with pytest.raises(ValueError, match="2 start values for 3 elements"):
+        Port("q", 3, start=(0.1, 0.2))

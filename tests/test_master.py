@@ -265,3 +265,30 @@ def test_bad_parameter_reaching_an_fmu_is_reported(fmu_dir):
     finally:
         plant.close()
         cache.cleanup()
+
+
+@pytest.mark.parametrize("backend", ["native", "fmu"])
+@pytest.mark.parametrize("scenario, case", [("seed001_continuum", "bsc"), ("seed001_continuum", "fbsc"),
+                                            ("seed001_continuum", "rbsc"), ("seed000_continuum", "st")])
+def test_jacobi_reads_the_continuum_controllers_at_their_start_values_and_starts_consistent(
+        scenario, case, backend, fmu_dir):
+    """Jacobi's first exchange at t0 reads every controller before it has set its inputs. The
+    continuum controllers refuse a reference outside the robot's working range, so their
+    positions start at the robot's default initial position (`joint_ports`). The run then
+    completes and its start is consistent: the t0 row is Gauss-Seidel's (which sets the
+    controller's inputs before reading it), the plant held the same command over the first
+    step, and the controller's next command is Jacobi's, one step behind."""
+    data = load_scenario(scenario).cases[case].data
+    data["experiment"]["stop_time"] = 0.02
+    runs = {}
+    for algorithm in ("gauss-seidel", "jacobi"):
+        data["experiment"]["algorithm"] = algorithm
+        runs[algorithm] = simulate(system_from_dict(data), backend=backend, fmu_dir=fmu_dir)
+        assert runs[algorithm].completed, runs[algorithm].error
+    jacobi, gauss_seidel = runs["jacobi"], runs["gauss-seidel"]
+    assert jacobi.columns == gauss_seidel.columns
+    np.testing.assert_array_equal(jacobi.values[0], gauss_seidel.values[0])
+    plant = [j for j, c in enumerate(jacobi.columns) if c.startswith("plant.")]
+    command = [j for j, c in enumerate(jacobi.columns) if c.startswith("ctl.F[")]
+    np.testing.assert_array_equal(jacobi.values[1, plant], gauss_seidel.values[1, plant])
+    assert np.abs(jacobi.values[1, command] - gauss_seidel.values[1, command]).max() > 1e-9

@@ -171,3 +171,31 @@ def test_every_fmu_runs_its_own_sources_as_the_native_model(version, fmu_dir, fm
         np.testing.assert_allclose(rows, expected, rtol=1e-12, atol=1e-12, err_msg=name)
         assert got["texts"] == texts, name
         assert np.abs(rows).max() > 0, f"{name}: all outputs zero, nothing compared"
+
+
+def test_tracking_controllers_answer_before_their_inputs_are_set(fmu_dir, isolated_site):
+    """An engine's first exchange (our Jacobi, libcosim, ecos) reads a controller before it has
+    set its inputs. Shipped, every joint-space tracking controller answers from its start
+    values, its plant at rest at the plant's default position and asked to stay there, as the
+    native model does; for the continuum robot, whose controllers refuse positions outside its
+    working range, that answer is the force that holds the robot still there."""
+    from plant_models.continuum import Continuum
+
+    catalogue = models()
+    names = [n for n, c in catalogue.items()
+             if c.kind == "controller" and {"q_ref", "q"} <= {p.name for p in c.inputs}]
+    paths = ensure_fmus(names, fmu_dir)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        shipped = dict(zip(names, pool.map(lambda n: shipped_rows(paths[n], 2, {}, {}, isolated_site), names)))
+    held = 0
+    for name in names:
+        columns, expected, _ = native_rows(catalogue[name], {})
+        rows = np.array(shipped[name]["rows"], dtype=float)
+        np.testing.assert_allclose(rows, expected, rtol=1e-12, atol=1e-12, err_msg=name)
+        if getattr(catalogue[name], "plant", None) is Continuum:
+            robot = Continuum()
+            robot.u[:6] = rows[0, [columns.index(f"F[{i}]") for i in range(1, 7)]]
+            acceleration = robot.derivatives(0.0, robot.x.tolist())[6:]
+            assert max(map(abs, acceleration)) < 1e-9, name
+            held += 1
+    assert held == 4  # BSC, robust BSC, fuzzy BSC and self-tuning BSC
