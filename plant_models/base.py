@@ -367,6 +367,16 @@ class Model:
 
     # -- state ------------------------------------------------------------------------------
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Copies (``copy.deepcopy``) and pickles rebuild the model from its parameters and
+        restore its state (:meth:`get_state`), inputs and outputs.
+
+        A field-by-field copy would leave ``input``/``output`` and the views ``setup`` keeps
+        pointing at arrays other than the copy's own ``u`` and ``y``: the copy would read
+        inputs nobody sets and write outputs nobody reads.
+        """
+        return (_rebuilt, (type(self), vars(self.p).copy(), self.get_state(), self.u.copy(), self.y.copy()))
+
     def get_state(self) -> dict[str, Any]:
         """The model's state as plain (JSON-serialisable) data."""
         state: dict[str, Any] = {}
@@ -384,6 +394,16 @@ class Model:
                 current[...] = np.asarray(value, dtype=current.dtype)
             else:
                 setattr(self, attr, value)
+
+
+def _rebuilt(model_class: type[Model], parameters: dict[str, Any], state: dict[str, Any],
+             u: np.ndarray, y: np.ndarray) -> Model:
+    """The model of :meth:`Model.__reduce__`: constructed anew, then its state, inputs and outputs set."""
+    model = model_class(**parameters)
+    model.set_state(state)
+    model.u[:] = u
+    model.y[:] = y
+    return model
 
 
 INTEGRATION_PARAMETERS: tuple[Parameter, ...] = (

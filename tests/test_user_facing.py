@@ -682,3 +682,39 @@ def test_the_readme_recipe_runs_an_fmu_in_the_ecos_command_line_tool(tmp_path, f
     assert t[-1] == pytest.approx(0.499) and len(t) == 500
     np.testing.assert_allclose(frame["instance::q[3][REAL]"], 0.5 * 9.81 * t**2, atol=2e-6)  # CSV: 6 decimals
     assert np.abs(frame[["instance::q[1][REAL]", "instance::q[2][REAL]"]].to_numpy()).max() == 0.0
+
+
+def test_a_copied_or_pickled_model_is_its_own_and_goes_on_as_the_original():
+    """A script that copies a model (`copy.deepcopy`, or pickle, as a process pool does) gets a
+    model whose ports are views of its own inputs and outputs and which, given the same
+    inputs, goes on exactly as the original: same outputs, state and text outputs, step by step.
+    Every catalogue model, after a few steps with small constant inputs about its start values."""
+    import copy
+    import pickle
+
+    from cosim.catalog import models
+
+    h = 1e-3
+    for name, model_class in models().items():
+        model = model_class()
+        k = np.arange(len(model.u))
+        inputs = model.u + 0.01 * (k % 5 + 1) * (-1.0) ** k
+        for step in range(5):
+            model.u[:] = inputs
+            model.evaluate(step * h)
+            model.advance(step * h, h)
+        copies = [copy.deepcopy(model), pickle.loads(pickle.dumps(model))]
+        for other in copies:
+            assert not np.shares_memory(other.u, model.u) and not np.shares_memory(other.y, model.y), name
+            for port, view in [*other.input.items(), *other.output.items()]:
+                assert np.shares_memory(view, other.u) or np.shares_memory(view, other.y), (name, port)
+        for step in range(5, 10):
+            for m in (model, *copies):
+                m.evaluate(step * h)
+                m.advance(step * h, h)
+            for other in copies:
+                np.testing.assert_array_equal(other.y, model.y, err_msg=name)
+                assert other.get_state() == model.get_state(), name
+                assert [other.text(t.name) for t in other.text_outputs] == [model.text(t.name) for t in model.text_outputs]
+        if len(model.u):  # a model driven by inputs moved: the comparison means something
+            assert np.any(model.y != 0.0), name
