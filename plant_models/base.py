@@ -368,14 +368,23 @@ class Model:
     # -- state ------------------------------------------------------------------------------
 
     def __reduce__(self) -> tuple[Any, ...]:
-        """Copies (``copy.deepcopy``) and pickles rebuild the model from its parameters and
-        restore its state (:meth:`get_state`), inputs and outputs.
+        """Copies (``copy.deepcopy``) and pickles rebuild the model from its parameters, so that
+        its ports and what ``setup`` keeps of them are views of the copy's own ``u`` and ``y``,
+        then take over the values of ``u`` and ``y`` and every other attribute (the state and
+        what ``evaluate`` leaves for ``advance``): a copy goes on exactly as the original.
 
-        A field-by-field copy would leave ``input``/``output`` and the views ``setup`` keeps
-        pointing at arrays other than the copy's own ``u`` and ``y``: the copy would read
-        inputs nobody sets and write outputs nobody reads.
+        A field-by-field copy would leave those views pointing at arrays other than the copy's
+        ``u`` and ``y``: the copy would read inputs nobody sets and write outputs nobody reads.
         """
-        return (_rebuilt, (type(self), vars(self.p).copy(), self.get_state(), self.u.copy(), self.y.copy()))
+        bound = (self.u, self.y)
+        attributes = {name: value for name, value in vars(self).items() if not _holds_view_of(value, bound)}
+        return _rebuilt, (type(self), vars(self.p).copy()), (self.u.copy(), self.y.copy(), attributes)
+
+    def __setstate__(self, state: tuple[np.ndarray, np.ndarray, dict[str, Any]]) -> None:
+        u, y, attributes = state
+        self.u[:] = u
+        self.y[:] = y
+        vars(self).update(attributes)
 
     def get_state(self) -> dict[str, Any]:
         """The model's state as plain (JSON-serialisable) data."""
@@ -396,14 +405,20 @@ class Model:
                 setattr(self, attr, value)
 
 
-def _rebuilt(model_class: type[Model], parameters: dict[str, Any], state: dict[str, Any],
-             u: np.ndarray, y: np.ndarray) -> Model:
-    """The model of :meth:`Model.__reduce__`: constructed anew, then its state, inputs and outputs set."""
-    model = model_class(**parameters)
-    model.set_state(state)
-    model.u[:] = u
-    model.y[:] = y
-    return model
+def _rebuilt(model_class: type[Model], parameters: dict[str, Any]) -> Model:
+    """The model of :meth:`Model.__reduce__`, constructed anew (``__setstate__`` does the rest)."""
+    return model_class(**parameters)
+
+
+def _holds_view_of(value: Any, arrays: tuple[np.ndarray, ...]) -> bool:
+    """Whether ``value`` is, or a list, tuple or dict in it holds, an array over the memory of ``arrays``."""
+    if isinstance(value, np.ndarray):
+        return any(np.may_share_memory(value, a) for a in arrays)
+    if isinstance(value, dict):
+        return any(_holds_view_of(v, arrays) for v in value.values())
+    if isinstance(value, (list, tuple)):
+        return any(_holds_view_of(v, arrays) for v in value)
+    return False
 
 
 INTEGRATION_PARAMETERS: tuple[Parameter, ...] = (

@@ -688,31 +688,40 @@ def test_a_copied_or_pickled_model_is_its_own_and_goes_on_as_the_original():
     """A script that copies a model (`copy.deepcopy`, or pickle, as a process pool does) gets a
     model whose ports are views of its own inputs and outputs and which, given the same
     inputs, goes on exactly as the original: same outputs, state and text outputs, step by step.
-    Every catalogue model, after a few steps with small constant inputs about its start values."""
+    Every catalogue model, after a few steps with small constant inputs about its start values,
+    copied between two steps and between an `evaluate` and its `advance` (which uses what
+    `evaluate` left, the FLCs' errors say)."""
     import copy
     import pickle
 
     from cosim.catalog import models
 
+    def copies(model):
+        return [copy.deepcopy(model), pickle.loads(pickle.dumps(model))]
+
     h = 1e-3
     for name, model_class in models().items():
         model = model_class()
         k = np.arange(len(model.u))
-        inputs = model.u + 0.01 * (k % 5 + 1) * (-1.0) ** k
+        model.u[:] = model.u + 0.01 * (k % 5 + 1) * (-1.0) ** k
         for step in range(5):
-            model.u[:] = inputs
             model.evaluate(step * h)
             model.advance(step * h, h)
-        copies = [copy.deepcopy(model), pickle.loads(pickle.dumps(model))]
-        for other in copies:
+        between_steps = copies(model)
+        model.evaluate(5 * h)
+        others = [*between_steps, *copies(model)]  # the last two copied after evaluate(5 h)
+        for other in between_steps:
+            other.evaluate(5 * h)
+        for other in others:
             assert not np.shares_memory(other.u, model.u) and not np.shares_memory(other.y, model.y), name
             for port, view in [*other.input.items(), *other.output.items()]:
                 assert np.shares_memory(view, other.u) or np.shares_memory(view, other.y), (name, port)
         for step in range(5, 10):
-            for m in (model, *copies):
-                m.evaluate(step * h)
+            for m in (model, *others):
+                if step > 5:
+                    m.evaluate(step * h)
                 m.advance(step * h, h)
-            for other in copies:
+            for other in others:
                 np.testing.assert_array_equal(other.y, model.y, err_msg=name)
                 assert other.get_state() == model.get_state(), name
                 assert [other.text(t.name) for t in other.text_outputs] == [model.text(t.name) for t in model.text_outputs]
