@@ -14,7 +14,9 @@ Semantics (DESIGN.md, "Master semantics", made precise here):
   it received at ``t_{k-1}``), then all inputs are set, then all components step: every
   path through a controller carries one step of delay. At ``t0`` the exchange is iterated
   until it is consistent (connected inputs equal connected outputs at ``t0``), as libcosim
-  and ecos do, so that the same SSP gives the same numbers in all three.
+  and ecos do, so that the same SSP gives the same numbers in all three. Its first pass
+  reads every component before setting its inputs, at their start values; an error there
+  says so.
 * Under Gauss-Seidel the order and the treatment of loops are :mod:`cosim.ordering`'s.
 * SIGINT/SIGTERM stop the loop between steps (:mod:`cosim.interrupts`).
 * Rows are recorded by observers (:class:`TimeSeriesObserver` keeps them in a
@@ -48,6 +50,10 @@ from cosim.system import SystemDescription
 __all__ = ["Recording", "Observer", "TimeSeriesObserver", "FixedStepAlgorithm", "simulate", "BACKENDS"]
 
 BACKENDS = ("fmu", "native")
+
+START_VALUE_HINT = (" (in Jacobi's first exchange at t0, which reads every component before it sets "
+                    "the inputs: the component saw its inputs' start values; see docs/ssp.md)")
+"""Added to an error that a component raised, or reported, in that exchange."""
 
 
 @dataclass
@@ -207,6 +213,11 @@ class FixedStepAlgorithm:
         self.schedule = schedule
         self.state_driven = [by_name[n] for n in schedule.state_driven]
         self.feedthrough = [by_name[n] for n in schedule.feedthrough]
+        self.at_start_values = False
+        """Whether the exchange under way is Jacobi's first at t0 (for error messages)."""
+        self.failed_at_start_values: set[str] = set()
+        """The components that reported an error in that exchange (an FMU returns NaN, or
+        refuses its next step, and says why)."""
 
     # -- call order: setup -> initialize -> step ... -> finish -------------------------------------
 
@@ -272,14 +283,22 @@ class FixedStepAlgorithm:
         """
         if self.algorithm == "jacobi":
             passes = len(self.components) if initial else 1
-            for _ in range(passes):
+            for k in range(passes):
                 before = self.row.copy() if initial else None
+                self.at_start_values = initial and k == 0  # its reads see the inputs' start values
                 self._transfer(self._jacobi)
+                if self.at_start_values:  # an FMU that failed there returns NaN and says why
+                    self.failed_at_start_values = {c.name for c in self.components if c.diagnostic()}
+                    self.at_start_values = False
                 if initial and np.array_equal(before, self.row):
                     break
             return self.row
         self._transfer(self._gauss_seidel)
         return self.row
+
+    def failed_on_start_values(self, name: str) -> bool:
+        """Whether component ``name`` failed in Jacobi's first exchange, on its inputs' start values."""
+        return (self.at_start_values and self.current.name == name) or name in self.failed_at_start_values
 
     def step(self, t: float, h: float) -> None:
         """Advance every component from ``t`` to ``t + h``."""
@@ -430,6 +449,8 @@ def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, pro
                     reason = next((c.diagnostic() for c in components if c.name == owner), "")
                     if reason:  # the FMU failed and said why; its NaN outputs are the symptom
                         error = f"{owner} at t = {t:.6g} s: {reason}"
+                        if algorithm.failed_on_start_values(owner):
+                            error += START_VALUE_HINT
                     else:
                         error = f"non-finite value ({row[bad]}) in {algorithm.columns[bad]} at t = {t:.6g} s"
                     break
@@ -447,9 +468,14 @@ def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, pro
                 status = "completed"
         except SimulationError as failure:
             error = str(failure)
+            if algorithm is not None and hasattr(algorithm, "current") and algorithm.failed_on_start_values(
+                    algorithm.current.name):
+                error += START_VALUE_HINT
         except Exception as failure:  # a model raised: name the component and the time
             where = algorithm.current.name if algorithm is not None and hasattr(algorithm, "current") else "?"
             error = f"{where} at t = {t:.6g} s: {type(failure).__name__}: {failure}"
+            if where != "?" and algorithm.failed_on_start_values(where):
+                error += START_VALUE_HINT
     finally:
         stack.close()
         for c in components:
