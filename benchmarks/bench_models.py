@@ -160,7 +160,9 @@ def breakdown() -> None:
 
             restore = _per_call(lambda model=model, state=state: model.set_state(state))
             print(f"  {name + '.evaluate':30s} {_per_call(lambda model=model: model.evaluate(t)) * 1e6:7.2f} us")
-            print(f"  {name + '.advance':30s} {(_per_call(advance) - restore) * 1e6:7.2f} us")
+            # the restore is timed apart, so an advance that does almost nothing can come out
+            # slightly negative: shown as 0
+            print(f"  {name + '.advance':30s} {max(0.0, _per_call(advance) - restore) * 1e6:7.2f} us")
             if isinstance(model, Plant):
                 x, substeps = model.x.tolist(), model.p.substeps
                 zeros = [0.0] * len(x)
