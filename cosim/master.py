@@ -51,8 +51,8 @@ __all__ = ["Recording", "Observer", "TimeSeriesObserver", "FixedStepAlgorithm", 
 
 BACKENDS = ("fmu", "native")
 
-START_VALUE_HINT = (" (in Jacobi's first exchange at t0, which reads every component before it sets "
-                    "the inputs: the component saw its inputs' start values; see docs/ssp.md)")
+START_VALUE_HINT = (" (in Jacobi's first exchange at t0, which reads every component at its inputs' "
+                    "start values, before it sets them; see docs/ssp.md)")
 """Added to an error that a component raised, or reported, in that exchange."""
 
 

@@ -298,9 +298,9 @@ def test_jacobi_reads_the_continuum_controllers_at_their_start_values_and_starts
 def test_a_controller_failing_on_its_start_values_in_jacobi_says_so(backend, fmu_dir):
     """The start values are the plant class's defaults, fixed in the FMU. A run that narrows a
     continuum controller's working range to exclude them fails in Jacobi's first exchange (as
-    libcosim's and ecos's would), and the one-line error says that the controller saw its
-    inputs' start values; Gauss-Seidel, which sets a controller's inputs before reading it,
-    runs the same case."""
+    libcosim's would), and the one-line error says that it failed in that exchange, which
+    reads every component at its inputs' start values; Gauss-Seidel, which sets a
+    controller's inputs before reading it, runs the same case."""
     data = load_scenario("seed001_continuum").cases["bsc"].data
     data["experiment"]["stop_time"] = 0.02
     data["components"]["ctl"]["parameters"] = {"s_min": [0.26, 0.16, 0.14]}
@@ -312,8 +312,8 @@ def test_a_controller_failing_on_its_start_values_in_jacobi_says_so(backend, fmu
     assert jacobi.status == "failed" and len(jacobi.time) == 0
     assert jacobi.error.startswith("ctl at t = 0 s: ")
     assert "q_ref[1] = s1 = 0.25 m is outside the working range [0.26, 0.34] m" in jacobi.error
-    assert jacobi.error.endswith("(in Jacobi's first exchange at t0, which reads every component before it sets "
-                                 "the inputs: the component saw its inputs' start values; see docs/ssp.md)")
+    assert jacobi.error.endswith("(in Jacobi's first exchange at t0, which reads every component at its inputs' "
+                                 "start values, before it sets them; see docs/ssp.md)")
     assert "\n" not in jacobi.error
     data["experiment"]["algorithm"] = "gauss-seidel"
     assert simulate(system_from_dict(data), backend=backend, fmu_dir=fmu_dir).completed
