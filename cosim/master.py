@@ -213,11 +213,8 @@ class FixedStepAlgorithm:
         self.schedule = schedule
         self.state_driven = [by_name[n] for n in schedule.state_driven]
         self.feedthrough = [by_name[n] for n in schedule.feedthrough]
-        self.at_start_values = False
-        """Whether the exchange under way is Jacobi's first at t0 (for error messages)."""
         self.failed_at_start_values: set[str] = set()
-        """The components that reported an error in that exchange (an FMU returns NaN, or
-        refuses its next step, and says why)."""
+        """The components that failed in Jacobi's first exchange at t0 (for error messages)."""
 
     # -- call order: setup -> initialize -> step ... -> finish -------------------------------------
 
@@ -285,20 +282,26 @@ class FixedStepAlgorithm:
             passes = len(self.components) if initial else 1
             for k in range(passes):
                 before = self.row.copy() if initial else None
-                self.at_start_values = initial and k == 0  # its reads see the inputs' start values
-                self._transfer(self._jacobi)
-                if self.at_start_values:  # an FMU that failed there returns NaN and says why
-                    self.failed_at_start_values = {c.name for c in self.components if c.diagnostic()}
-                    self.at_start_values = False
+                if initial and k == 0:
+                    self._first_transfer()
+                else:
+                    self._transfer(self._jacobi)
                 if initial and np.array_equal(before, self.row):
                     break
             return self.row
         self._transfer(self._gauss_seidel)
         return self.row
 
-    def failed_on_start_values(self, name: str) -> bool:
-        """Whether component ``name`` failed in Jacobi's first exchange, on its inputs' start values."""
-        return (self.at_start_values and self.current.name == name) or name in self.failed_at_start_values
+    def _first_transfer(self) -> None:
+        """Jacobi's first pass at t0, which reads every component at its inputs' start values,
+        noting who fails in it: by raising, or as an FMU does, returning NaN (or refusing its
+        next step) and saying why."""
+        try:
+            self._transfer(self._jacobi)
+        except Exception:
+            self.failed_at_start_values = {self.current.name}
+            raise
+        self.failed_at_start_values = {c.name for c in self.components if c.diagnostic()}
 
     def step(self, t: float, h: float) -> None:
         """Advance every component from ``t`` to ``t + h``."""
@@ -448,9 +451,7 @@ def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, pro
                     owner = algorithm.columns[bad].split(".", 1)[0]
                     reason = next((c.diagnostic() for c in components if c.name == owner), "")
                     if reason:  # the FMU failed and said why; its NaN outputs are the symptom
-                        error = f"{owner} at t = {t:.6g} s: {reason}"
-                        if algorithm.failed_on_start_values(owner):
-                            error += START_VALUE_HINT
+                        error = f"{owner} at t = {t:.6g} s: {reason}" + _start_value_hint(algorithm, owner)
                     else:
                         error = f"non-finite value ({row[bad]}) in {algorithm.columns[bad]} at t = {t:.6g} s"
                     break
@@ -466,16 +467,11 @@ def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, pro
             if error is None:
                 texts = algorithm.finish()
                 status = "completed"
-        except SimulationError as failure:
-            error = str(failure)
-            if algorithm is not None and hasattr(algorithm, "current") and algorithm.failed_on_start_values(
-                    algorithm.current.name):
-                error += START_VALUE_HINT
-        except Exception as failure:  # a model raised: name the component and the time
+        except Exception as failure:  # a SimulationError says where; for a model's own, name it and the time
             where = algorithm.current.name if algorithm is not None and hasattr(algorithm, "current") else "?"
-            error = f"{where} at t = {t:.6g} s: {type(failure).__name__}: {failure}"
-            if where != "?" and algorithm.failed_on_start_values(where):
-                error += START_VALUE_HINT
+            error = (str(failure) if isinstance(failure, SimulationError)
+                     else f"{where} at t = {t:.6g} s: {type(failure).__name__}: {failure}")
+            error += _start_value_hint(algorithm, where)
     finally:
         stack.close()
         for c in components:
@@ -499,6 +495,11 @@ def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, pro
                      values=recorder.values[:count].copy(), units=units, text_outputs=texts,
                      wall_time=time.perf_counter() - started, error=error, status=status,
                      warnings=warnings)
+
+
+def _start_value_hint(algorithm: FixedStepAlgorithm | None, name: str) -> str:
+    """START_VALUE_HINT where component ``name`` failed in Jacobi's first exchange, else nothing."""
+    return START_VALUE_HINT if algorithm is not None and name in algorithm.failed_at_start_values else ""
 
 
 def _progress_bar(total: int, enabled: bool) -> Any:
