@@ -37,6 +37,8 @@ from pathlib import Path
 
 from revisions import ROOT, unpack_revision
 
+from cosim.core.ecos import unavailable as ecos_unavailable
+
 KINDS = ("plain", "plot", "fail", "interrupt", "fmpy", "ecos")
 # interrupt: 130 (the CLI's "interrupted" exit), 0 (the run was over first) or -SIGINT (the
 # signal came while Python was still importing cosim.cli, before any robocosim code ran:
@@ -62,7 +64,6 @@ def _ecos_command(code: Path, tmp: Path, env: dict[str, str]) -> tuple[list[str]
     import engines
 
     command, ecos_env = engines.ecos_cli_command(ssp, 1e-3, 200)
-    os.chmod(command[0], 0o755)
     return command, {**ecos_env, "PYTHONPATH": os.pathsep.join([str(code), ecos_env["PYTHONPATH"]])}
 
 
@@ -112,10 +113,9 @@ def main(argv: list[str] | None = None) -> int:
         subprocess.run(_command("plain", args.scenario, tmp_path / "warm-up"), env=env, check=False,
                        capture_output=True)  # builds the FMUs once
         if "ecos" in kinds:
-            try:
-                import ecospy  # noqa: F401
-            except ImportError:
-                print("ecospy not installed: no ecos runs")
+            reason = ecos_unavailable()
+            if reason:
+                print(f"no ecos runs: {reason}")
                 kinds.remove("ecos")
             else:
                 ecos = _ecos_command(code, tmp_path, env)

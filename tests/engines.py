@@ -14,8 +14,6 @@ from __future__ import annotations
 import contextlib
 import os
 import subprocess
-import sys
-import sysconfig
 import tempfile
 import time
 import zipfile
@@ -24,6 +22,8 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+
+from cosim.core import ecos
 
 ENGINES = ("robocosim", "libcosim", "ecos", "ecos-cli", "fmpy")
 
@@ -47,12 +47,14 @@ def available(engine: str) -> str | None:
         if engine == "libcosim":
             import libcosimpy.CosimExecution  # noqa: F401
         elif engine in ("ecos", "ecos-cli"):
-            import ecospy  # noqa: F401
-            if engine == "ecos-cli" and not _libpython().is_file():
-                return f"no shared libpython at {_libpython()}"
+            reason = ecos.unavailable()
+            if reason:
+                return reason
+            if engine == "ecos-cli" and not ecos.libpython().is_file():
+                return f"no shared libpython at {ecos.libpython()}"
         elif engine == "fmpy":
             import fmpy.ssp.simulation  # noqa: F401
-    except (ImportError, OSError) as error:  # OSError: ecospy's libecosc.so needs libtbb12
+    except (ImportError, OSError) as error:
         return f"{engine} not usable here: {error}"
     return None
 
@@ -135,7 +137,7 @@ def _text(value: bytes | str) -> str:
 
 def run_ecos(ssp: Path, step: float, steps: int, signals: list[str], parameter_set: str = "robocosim") -> Trajectories:
     """ecos via ecospy ``EcosSimulation(ssp_path=..., step_size=h)``, parameter set applied by name."""
-    import ecospy
+    ecospy = ecos.binding()
 
     started = time.perf_counter()
     values = np.zeros((steps + 1, len(signals)))
@@ -166,21 +168,9 @@ def _environment(**values: str):
                 os.environ[k] = v
 
 
-def _libpython() -> Path:
-    return Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY")
-
-
 def ecos_cli_command(ssp: Path, step: float, steps: int, parameter_set: str = "robocosim") -> tuple[list[str], dict[str, str]]:
     """The ``ecos simulate`` command line (and environment) that runs ``ssp`` outside Python."""
-    import ecospy
-
-    executable = Path(ecospy.__file__).parent / "binaries" / "ecos"
-    environment = dict(os.environ)
-    environment["LD_PRELOAD"] = str(_libpython())
-    environment["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
-    command = [str(executable), "simulate", "--path", str(ssp), "--stepSize", repr(step),
-               "--stopTime", repr(steps * step), "--parameterSet", parameter_set, "--noParallel"]
-    return command, environment
+    return ecos.cli_command(ssp, step, steps, parameter_set)
 
 
 def run_ecos_cli(ssp: Path, step: float, steps: int, signals: list[str], parameter_set: str = "robocosim") -> Trajectories:
@@ -190,7 +180,6 @@ def run_ecos_cli(ssp: Path, step: float, steps: int, signals: list[str], paramet
     with tempfile.TemporaryDirectory(prefix="ecos_cli_") as tmp:
         command, environment = ecos_cli_command(ssp.resolve(), step, steps, parameter_set)
         environment["TMPDIR"] = tmp  # where ecos unpacks the archive (and leaves it)
-        os.chmod(command[0], 0o755)
         started = time.perf_counter()
         done = subprocess.run(command, cwd=tmp, env=environment, capture_output=True, text=True, timeout=600)
         wall = time.perf_counter() - started

@@ -1,6 +1,6 @@
 """The FMUs in another co-simulation engine: ecos (C++, via its Python binding ecospy).
 
-Skipped where ecospy (or its runtime library libtbb12) is not available.
+Skipped, with the reason, where ecos cannot load (cosim.core.ecos says what is missing).
 """
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from cosim.core import ecos
 from cosim.export import fmu_path
 from cosim.master import simulate
 from cosim.scenario import load_scenario
@@ -17,11 +18,10 @@ from cosim.system import system_from_dict
 
 @pytest.fixture(scope="module")
 def ecospy():
-    try:
-        import ecospy
-    except (ImportError, OSError) as error:  # OSError: libecosc.so needs libtbb12
-        pytest.skip(f"ecospy not usable here: {error}")
-    return ecospy
+    reason = ecos.unavailable()
+    if reason:
+        pytest.skip(reason)
+    return ecos.binding()
 
 
 def test_seed004_simulation_1_runs_in_ecos(ecospy, fmu_dir):

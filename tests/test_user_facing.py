@@ -15,7 +15,6 @@ import json
 import math
 import os
 import shutil
-import stat
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -633,26 +632,20 @@ def test_a_loop_closed_only_by_missing_dependencies_is_broken_with_a_warning(pla
 # -- the README's recipe for a host without Python --------------------------------------------------
 
 def ecos_executable(tmp_path: Path) -> Path:
-    """The ``ecos`` command-line tool: on PATH, or the one ecospy ships (made executable in a
-    copy: the wheel installs it without the executable bit)."""
-    found = shutil.which("ecos")
-    if found:
-        return Path(found)
+    """The ``ecos`` command-line tool (cosim.core.ecos: on PATH, or the one ecospy ships)."""
+    from cosim.core import ecos
+
+    reason = ecos.unavailable()
+    if reason:
+        pytest.skip(reason)
     try:
-        import ecospy
-    except (ImportError, OSError) as error:
-        pytest.skip(f"no ecos executable and ecospy not usable: {error}")
-    shipped = Path(ecospy.__file__).parent / "binaries" / "ecos"
-    if not shipped.is_file():
-        pytest.skip(f"ecospy {getattr(ecospy, '__version__', '')} ships no ecos executable for this platform")
-    copy = tmp_path / "bin" / "ecos"
-    copy.parent.mkdir()
-    shutil.copy2(shipped, copy)
-    copy.chmod(copy.stat().st_mode | stat.S_IXUSR)
-    probe = subprocess.run([copy, "--version"], capture_output=True, text=True)
+        found = ecos.executable(tmp_path / "bin")
+    except ecos.EcosUnavailable as error:
+        pytest.skip(str(error))
+    probe = subprocess.run([found, "--version"], capture_output=True, text=True, env=ecos.cli_environment(python_fmus=False))
     if probe.returncode != 0:
         pytest.skip(f"the ecos executable does not start here: {probe.stderr.strip()[:200]}")
-    return copy
+    return found
 
 
 def readme_recipe() -> str:
@@ -661,6 +654,7 @@ def readme_recipe() -> str:
     block = section[section.index("```bash") + len("```bash"):section.index("```", section.index("```bash") + 7)]
     commands = [line.strip() for line in block.strip().splitlines()]
     assert commands[-1].startswith("ecos simulate") and any("LD_PRELOAD" in c for c in commands)
+    assert any("LD_LIBRARY_PATH" in c for c in commands)  # the TBB of PyPI's wheel, in the environment's lib/
     return "\n".join(commands)
 
 
@@ -672,7 +666,7 @@ def test_the_readme_recipe_runs_an_fmu_in_the_ecos_command_line_tool(tmp_path, f
     work = tmp_path / "host"
     (work / "fmus").mkdir(parents=True)
     shutil.copy2(fmu_path("scara", fmu_dir), work / "fmus" / "robocosim_scara.fmu")
-    env = {key: value for key, value in os.environ.items() if key not in ("PYTHONPATH", "LD_PRELOAD")}
+    env = {key: value for key, value in os.environ.items() if key not in ("PYTHONPATH", "LD_PRELOAD", "LD_LIBRARY_PATH")}
     env["PATH"] = os.pathsep.join([str(ecos.parent), str(Path(sys.executable).parent), env.get("PATH", "")])
     done = subprocess.run(["bash", "-euo", "pipefail", "-c", readme_recipe()], cwd=work, env=env,
                           capture_output=True, text=True, timeout=300)
