@@ -12,7 +12,7 @@ measure in alternating rounds, one at a time, so that both see the same machine 
 table shows the best round of each (the machine is shared, the minimum is the least
 disturbed measurement).
 
-Measured per FMU, driving one ``cosim.components.FmuComponent`` as the master does
+Measured per FMU, driving one ``cosim.engine.fmi2.Fmi2CoSimulationComponent`` as the master does
 (``set_inputs``, ``get_outputs``, ``do_step`` per step):
 
 (a) a trivial model: ``mass_spring_damper_3`` (6 inputs, 6 outputs, all connected);
@@ -49,7 +49,7 @@ def _replay_inputs(system: Any, steps: int) -> tuple[dict[str, Any], dict[str, l
     """Per component: the rows of values its connected inputs receive, from a native run."""
     import numpy as np
 
-    from cosim.master import simulate
+    from cosim.study.runner import simulate
 
     recording = simulate(system, backend="native")
     assert recording.completed, recording.error
@@ -92,10 +92,11 @@ def _time_bare_model(model: Any, index: Any, inputs: Any, h: float) -> float:
 
 def _fmu_time(name: str, spec: Any, variables: dict, fmu: Path, inputs: Any, input_names: list[str],
               h: float) -> float:
-    from cosim.components import FmuCache, FmuComponent
+    from cosim.engine.components import FmuCache
+    from cosim.engine.fmi2 import Fmi2CoSimulationComponent
 
     cache = FmuCache()
-    component = FmuComponent(name, variables, fmu, dict(spec.parameters), cache)
+    component = Fmi2CoSimulationComponent(name, variables, fmu, dict(spec.parameters), cache)
     component.connect_inputs(input_names)
     try:
         component.start(0.0, 1e9)
@@ -135,10 +136,11 @@ def _worker(fmu_dir: Path, steps: int) -> None:
     """Serve measurement rounds: one JSON line (microseconds per step) per line read from stdin."""
     import numpy as np
 
-    from cosim.catalog import get_model
-    from cosim.export import ensure_fmus
-    from cosim.scenario import load_scenario
-    from cosim.system import ComponentSpec, component_variables, system_from_dict
+    from cosim.core.catalog import get_model
+    from cosim.engine.system import ComponentSpec, component_variables
+    from cosim.fmu.build import ensure_fmus
+    from cosim.io.system_file import system_from_dict
+    from cosim.study.scenario import load_scenario
 
     scenario, case = SEED004
     loaded = load_scenario(scenario).cases[case]

@@ -32,13 +32,16 @@ from typing import Callable
 
 import numpy as np
 
-from cosim.catalog import get_model
-from cosim.components import Component, FmuCache, FmuComponent, NativeComponent
-from cosim.export import ensure_fmus, fmu_path
-from cosim.fmi3_components import Fmi3CoSimulationComponent, Fmi3ModelExchangeComponent, SolverSettings
-from cosim.master import FixedStepAlgorithm
-from cosim.scenario import load_scenario
-from cosim.system import SystemDescription, system_from_dict
+from cosim.core.catalog import get_model
+from cosim.engine.components import Component, FmuCache, NativeComponent
+from cosim.engine.fmi2 import Fmi2CoSimulationComponent
+from cosim.engine.fmi3 import Fmi3CoSimulationComponent, Fmi3ModelExchangeComponent
+from cosim.engine.master import FixedStepAlgorithm
+from cosim.engine.settings import SolverSettings
+from cosim.engine.system import SystemDescription
+from cosim.fmu.build import ensure_fmus, fmu_path
+from cosim.io.system_file import system_from_dict
+from cosim.study.scenario import load_scenario
 
 
 class TimedComponent(Component):
@@ -111,7 +114,7 @@ def variants(system: SystemDescription, fmu_dir: Path, cache: FmuCache) -> dict[
     p = spec.parameters
     return {
         "native (no FMU)": lambda: NativeComponent("plant", variables, get_model(spec.model), p),
-        "FMI 2.0 CS": lambda: FmuComponent("plant", variables, fmi2, p, cache, feedthrough=False),
+        "FMI 2.0 CS": lambda: Fmi2CoSimulationComponent("plant", variables, fmi2, p, cache, feedthrough=False),
         "FMI 3.0 CS": lambda: Fmi3CoSimulationComponent("plant", variables, fmi3, p, cache, feedthrough=False),
         "FMI 3.0 ME, RK4": lambda: Fmi3ModelExchangeComponent("plant", variables, fmi3, p, cache, False,
                                                               SolverSettings("rk4")),
@@ -123,7 +126,7 @@ def variants(system: SystemDescription, fmu_dir: Path, cache: FmuCache) -> dict[
 
 
 def others(system: SystemDescription, fmu_dir: Path, cache: FmuCache) -> list[Component]:
-    return [FmuComponent(name, system.variables(name), fmu_path(system.components[name].model, fmu_dir),
+    return [Fmi2CoSimulationComponent(name, system.variables(name), fmu_path(system.components[name].model, fmu_dir),
                          system.components[name].parameters, cache,
                          feedthrough=name == "ctl") for name in ("ref", "ctl")]
 

@@ -17,8 +17,8 @@ import sys
 
 from timing import report, time_backends
 
-from cosim.scenario import load_scenario
-from cosim.system import system_from_dict
+from cosim.io.system_file import system_from_dict
+from cosim.study.scenario import load_scenario
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -28,8 +28,8 @@ from timing import report, time_backends
 
 from controller_models.fuzzy import Mamdani, thirteen_levels
 from controller_models.self_learning import JOINTS, RevoluteSelfLearningFLC
-from cosim.scenario import load_scenario
-from cosim.system import system_from_dict
+from cosim.io.system_file import system_from_dict
+from cosim.study.scenario import load_scenario
 
 
 class PerJointSelfLearningFLC(RevoluteSelfLearningFLC):

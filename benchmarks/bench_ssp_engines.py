@@ -29,7 +29,8 @@ from _pytest.monkeypatch import MonkeyPatch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import engines  # noqa: E402
-from cosim.ssp import export_scenario_ssp  # noqa: E402
+
+from cosim.study.export import export_scenario_ssp  # noqa: E402
 
 Q = [f"plant.q[{i}]" for i in (1, 2, 3)]
 VARIANTS = {

@@ -9,10 +9,10 @@ Rerun with::
 
 ``throughput``, side by side in this process, repetitions alternating:
 
-* *alone*: the same runs one after another in this process by :func:`cosim.parallel.execute`
+* *alone*: the same runs one after another in this process by :func:`cosim.study.parallel.execute`
   (the worker's function: scenario kept, FMUs extracted once, ``Result`` made) -- the runs'
   own time, with nothing of the sweep machinery around them;
-* *sweep, K workers*: :func:`cosim.sweep.run_sweep` of the same plan (rows made, kept on
+* *sweep, K workers*: :func:`cosim.study.sweep.run_sweep` of the same plan (rows made, kept on
   disk as they arrive, the table written at the end) on a local Dask cluster of K worker
   processes started beforehand and warmed by a few runs of the same scenario (cluster start
   is reported separately: it is paid once per sweep, not per run).
@@ -43,10 +43,10 @@ import threading
 import time
 from pathlib import Path
 
-from cosim.parallel import configure_dask, execute
-from cosim.runner import prepare_fmus
-from cosim.scenario import load_scenario
-from cosim.sweep import SweepSpec, parse_grid, plan_sweep, run_sweep
+from cosim.study.parallel import configure_dask, execute
+from cosim.study.runner import prepare_fmus
+from cosim.study.scenario import load_scenario
+from cosim.study.sweep import SweepSpec, parse_grid, plan_sweep, run_sweep
 
 
 def _plan(runs: int, stop_time: float):
@@ -60,7 +60,7 @@ def _plan(runs: int, stop_time: float):
 def _cluster(workers: int):
     from dask.distributed import Client, LocalCluster
 
-    configure_dask()  # as cosim.parallel sets up its own clusters
+    configure_dask()  # as cosim.study.parallel sets up its own clusters
     started = time.perf_counter()
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=50)

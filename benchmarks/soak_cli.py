@@ -47,7 +47,7 @@ EXPECTED = {"plain": {0}, "plot": {0}, "fail": {1}, "interrupt": {0, 130, -signa
 FMPY_HOST = """
 import sys
 from fmpy import simulate_fmu
-from cosim.export import ensure_fmus
+from cosim.fmu.build import ensure_fmus
 for path in ensure_fmus(["joint_reference_3", "scara_computed_torque", "scara"]).values():
     simulate_fmu(str(path), stop_time=0.05, step_size=1e-3)
 """

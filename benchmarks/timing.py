@@ -6,9 +6,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from cosim.export import ensure_fmus
-from cosim.master import simulate
-from cosim.system import SystemDescription
+from cosim.engine.system import SystemDescription
+from cosim.fmu.build import ensure_fmus
+from cosim.study.runner import simulate
 
 
 def time_backends(system: SystemDescription, reps: int) -> dict[str, float]:

@@ -12,9 +12,8 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from cosim.core.errors import RobocosimError, RunInterrupted, SimulationError
 from plant_models.base import ParameterError
-
-from cosim.errors import RobocosimError, RunInterrupted, SimulationError
 
 DEFAULT_SCENARIO = "seed004_scara"
 
@@ -22,10 +21,9 @@ DEFAULT_SCENARIO = "seed004_scara"
 def _build(args: argparse.Namespace) -> int:
     from fmpy.validation import validate_fmu
 
-    from cosim.catalog import get_model, models
-    from cosim.export import build_fmus, default_fmu_dir
-
-    from cosim.runner import check_fmu_dir
+    from cosim.core.catalog import get_model, models
+    from cosim.fmu.build import build_fmus, default_fmu_dir
+    from cosim.study.runner import check_fmu_dir
 
     names = args.models or list(models())
     directory = Path(args.out) if args.out else default_fmu_dir()
@@ -44,9 +42,9 @@ def _build(args: argparse.Namespace) -> int:
 
 
 def _list(args: argparse.Namespace) -> int:
-    from cosim.catalog import models
-    from cosim.export import default_fmu_dir, fmu_path, fmu_state
-    from cosim.scenario import load_scenario, scenario_names
+    from cosim.core.catalog import models
+    from cosim.fmu.build import default_fmu_dir, fmu_path, fmu_state
+    from cosim.study.scenario import load_scenario, scenario_names
 
     show_all = not (args.scenarios or args.models)
     if args.scenarios or show_all:
@@ -69,12 +67,12 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
-    from cosim.catalog import models
-    from cosim.scenario import load_scenario
+    from cosim.core.catalog import models
+    from cosim.study.scenario import load_scenario
 
     if args.name in models():
-        from cosim.export import model_identifier
-        from cosim.fmi3_components import model_interfaces
+        from cosim.engine.fmu_info import model_interfaces
+        from cosim.fmu.build import model_identifier
 
         cls = models()[args.name]
         print(f"{cls.name} ({cls.kind}): {cls.description}")
@@ -110,10 +108,10 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from cosim.report import format_result_set, plot_result_set
-    from cosim.runner import run_scenario
-    from cosim.scenario import load_scenario, scenario_path
-    from cosim.storage import check_target
+    from cosim.io.storage import check_target
+    from cosim.presentation.terminal import format_result_set, plot_result_set
+    from cosim.study.runner import run_scenario
+    from cosim.study.scenario import load_scenario, scenario_path
 
     name = scenario_path(args.scenario).stem
     out = Path(args.out) if args.out else Path("results") / name
@@ -154,9 +152,9 @@ def _warn(results: object) -> None:
 def _sweep(args: argparse.Namespace) -> int:
     import shlex
 
-    from cosim.scenario import scenario_path
-    from cosim.storage import check_target
-    from cosim.sweep import signal_values, sweep
+    from cosim.io.storage import check_target
+    from cosim.study.scenario import scenario_path
+    from cosim.study.sweep import signal_values, sweep
 
     name = scenario_path(args.scenario).stem
     out = Path(args.out) if args.out else Path("results") / f"{name}.{args.name or 'sweep'}"
@@ -193,7 +191,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _export_ssp(args: argparse.Namespace) -> int:
-    from cosim.ssp import export_scenario_ssp
+    from cosim.study.export import export_scenario_ssp
 
     path = export_scenario_ssp(args.scenario, args.case, args.set, Path(args.out), args.fmi,
                                fmu_dir=Path(args.fmu_dir) if args.fmu_dir else None, stop_time=args.stop_time,
@@ -203,8 +201,8 @@ def _export_ssp(args: argparse.Namespace) -> int:
 
 
 def _show(args: argparse.Namespace) -> int:
-    from cosim.report import format_result_set, plot_result_set
-    from cosim.results import ResultSet, load_result
+    from cosim.io.results import ResultSet, load_result
+    from cosim.presentation.terminal import format_result_set, plot_result_set
 
     results = load_result(args.path)
     if not isinstance(results, ResultSet):
@@ -217,7 +215,7 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from cosim.reporting.reproduce import reproduce
+    from cosim.presentation.report import reproduce_with_report as reproduce
 
     progress = not args.quiet
 
@@ -240,7 +238,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from cosim.reporting.html import build_report
+    from cosim.presentation.report import build_report
 
     path = build_report(args.paths, Path(args.output))
     print(f"report: {path}")

@@ -17,7 +17,7 @@ import scipy.linalg
 
 import controller_models.adaptive_fuzzy as adaptive_fuzzy
 import robocosim
-from cosim.errors import SimulationError
+from cosim.core.errors import SimulationError
 
 
 def transposed_lyapunov_matrix(a: np.ndarray, q: np.ndarray) -> np.ndarray:

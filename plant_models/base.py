@@ -12,8 +12,8 @@ implements two methods:
     (zero-order hold). It is called once per communication step, after ``evaluate(t)``
     with the same inputs.
 
-Nothing here knows about FMI: ``cosim.export`` turns the declarations into FMU variables
-and ``cosim.master`` calls ``evaluate``/``advance`` directly (native backend) or through
+Nothing here knows about FMI: ``cosim.fmu.build`` turns the declarations into FMU variables
+and ``cosim.engine.master`` calls ``evaluate``/``advance`` directly (native backend) or through
 the FMU (FMU backend). Scalar names follow the Modelica convention that FMI tools use:
 ``q[1]`` for the first element of the vector ``q``, ``Q[1,2]`` for a matrix element.
 """

@@ -12,19 +12,21 @@ The public API for scripts::
     robocosim.report(["results"], "report.html")       # the report of results already on disk
     table = robocosim.sweep("seed004_scara", grid={"plant.fv": [0, 0.2, 0.4]})   # one DataFrame row per run
 """
-from cosim.errors import ConfigurationError, RobocosimError, ScenarioError, SimulationError
-from cosim.export import build_fmus, default_fmu_dir
-from cosim.results import Result, ResultSet, load_result
-from cosim.runner import run_scenario
-from cosim.scenario import load_scenario, scenario_names
-from cosim.reporting.html import build_report
-from cosim.reporting.reproduce import Reproduction, reproduce
-from cosim.ssp import export_scenario_ssp, read_ssp
-from cosim.sweep import load_sweep, sweep
+from cosim.core.errors import ConfigurationError, RobocosimError, ScenarioError, SimulationError
+from cosim.fmu.build import build_fmus, default_fmu_dir
+from cosim.io.results import Result, ResultSet, load_result
+from cosim.io.ssp import read_ssp
+from cosim.presentation.report import build_report, reproduce_with_report
+from cosim.study.export import export_scenario_ssp
+from cosim.study.reproduce import Reproduction
+from cosim.study.runner import run_scenario
+from cosim.study.scenario import load_scenario, scenario_names
+from cosim.study.sweep import load_sweep, sweep
 
 run = run_scenario
 export_ssp = export_scenario_ssp
 report = build_report
+reproduce = reproduce_with_report
 
 __all__ = [
     "run", "run_scenario", "load_result", "load_scenario", "scenario_names", "build_fmus", "export_ssp",

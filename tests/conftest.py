@@ -61,7 +61,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory):
     """A directory with freshly built FMUs of every catalogue model."""
-    from cosim.export import build_fmus
+    from cosim.fmu.build import build_fmus
 
     directory = tmp_path_factory.mktemp("fmus")
     build_fmus(directory=directory)

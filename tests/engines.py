@@ -63,9 +63,9 @@ def available(engine: str) -> str | None:
 
 def run_robocosim(ssp: Path, step: float, steps: int, signals: list[str], algorithm: str = "jacobi",
                   extract_dir: Path | None = None) -> Trajectories:
-    """Our master on the SSP as :func:`cosim.ssp.read_ssp` reads it."""
-    from cosim.master import simulate
-    from cosim.ssp import read_ssp
+    """Our master on the SSP as :func:`cosim.io.ssp.read_ssp` reads it."""
+    from cosim.io.ssp import read_ssp
+    from cosim.study.runner import simulate
 
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="robocosim_ssp_") as tmp:
@@ -253,10 +253,10 @@ RUNNERS: dict[str, Callable[..., Trajectories]] = {
 # -- fmpy's start, for comparing with fmpy only ------------------------------------------------
 
 def jacobi_from_zero_inputs(monkeypatch) -> None:
-    """Patch cosim.master so that Jacobi starts as fmpy's ``simulate_ssp`` does: every connected
+    """Patch cosim.engine.master so that Jacobi starts as fmpy's ``simulate_ssp`` does: every connected
     input is 0.0 during the first step (fmpy sets every connector to 0.0 and exchanges nothing
     before it). From then on it is plain Jacobi. For comparing with fmpy only."""
-    from cosim.master import FixedStepAlgorithm
+    from cosim.engine.master import FixedStepAlgorithm
 
     original_initialize = FixedStepAlgorithm.initialize
     original_exchange = FixedStepAlgorithm.exchange

@@ -6,7 +6,12 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from controller_models.cartesian import (
-    PATHS, RevoluteCartesianReference, joint_spline, path_point, quintic_timing, start_configuration,
+    PATHS,
+    RevoluteCartesianReference,
+    joint_spline,
+    path_point,
+    quintic_timing,
+    start_configuration,
 )
 from plant_models.base import ParameterError
 from plant_models.revolute import LINKS_CH2, LINKS_CH5, forward_kinematics

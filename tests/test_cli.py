@@ -10,7 +10,7 @@ import pytest
 
 import robocosim
 from cosim.cli import main
-from cosim.results import ResultSet
+from cosim.io.results import ResultSet
 
 BASE = """
 [experiment]

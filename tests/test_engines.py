@@ -9,15 +9,13 @@ cannot run.
 """
 from __future__ import annotations
 
-
+import engines
 import numpy as np
 import pytest
-
-import engines
-from cosim.ssp import export_scenario_ssp
-from engines import (available, fmpy_sets_strings, jacobi_from_zero_inputs,
-                     run_robocosim)
+from engines import available, fmpy_sets_strings, jacobi_from_zero_inputs, run_robocosim
 from third_party_fmus import build_third_party_fmus, write_pendulum_ssp
+
+from cosim.study.export import export_scenario_ssp
 
 STEP = 1e-3
 STEPS = 500  # 0.5 s

@@ -17,9 +17,9 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from cosim import export
-from cosim.catalog import models
-from cosim.export import fmu_path, model_identifier
+from cosim.core.catalog import models
+from cosim.fmu import build
+from cosim.fmu.build import fmu_path, model_identifier
 
 
 def test_every_model_has_a_valid_fmu(fmu_dir):
@@ -48,7 +48,7 @@ def test_every_fmu_imports_the_class_of_its_own_model(fmu_dir):
         assert pickle.loads(pickle.dumps(cls)) is cls, name
         with zipfile.ZipFile(fmu_path(name, fmu_dir)) as fmu:
             script = fmu.read(f"resources/{model_identifier(cls)}.py").decode()
-        assert f"from {cls.__module__} import {cls.__name__}\n" in script, name
+        assert f"from {cls.__module__} import {cls.__name__}  # noqa: E402\n" in script, name
         assert f"    model_class = {cls.__name__}\n" in script, name
 
 
@@ -117,7 +117,7 @@ class CopiedCheckout:
 
     def state(self, model: str = "mass_spring_damper_1") -> tuple[str, str]:
         """The source digest of the copy, and what ``robocosim list`` says of ``model``'s FMU."""
-        out = self.python("-c", "import json, sys, cosim, cosim.export as e, cosim.cli as cli; "
+        out = self.python("-c", "import json, sys, cosim, cosim.fmu.build as e, cosim.cli as cli; "
                                 "print(json.dumps([cosim.__file__, e.source_digest()])); sys.stdout.flush(); "
                                 f"cli.main(['list', '--models', '--fmu-dir', {str(self.fmus)!r}])").stdout
         lines = out.splitlines()
@@ -133,7 +133,7 @@ class CopiedCheckout:
         """GUID, recorded source digest and the packaged linear.py of an FMU."""
         with zipfile.ZipFile(self.fmus / f"robocosim_{model}.fmu") as archive:
             guid = ET.fromstring(archive.read("modelDescription.xml")).get("guid")
-            digest = json.loads(archive.read(export.BUILD_INFO))["source_digest"]
+            digest = json.loads(archive.read(build.BUILD_INFO))["source_digest"]
             return guid, digest, archive.read("resources/plant_models/linear.py")
 
     def edit(self, relative: str, old: str, new: str) -> None:
@@ -163,7 +163,7 @@ def test_editing_a_model_source_changes_the_digest_and_run_rebuilds(package_copy
     checkout.run("again")  # nothing changed: the FMU is reused, not rebuilt
     assert checkout.fmu("mass_spring_damper_1")[0] == guid
 
-    checkout.edit("cosim/scenario.py", '"""Scenarios:', '"""Edited. Scenarios:')  # not part of any FMU
+    checkout.edit("cosim/study/scenario.py", '"""Scenarios:', '"""Edited. Scenarios:')  # not part of any FMU
     assert checkout.state() == (first_digest, "built")
 
     # the physics: the applied force counts twice
@@ -182,9 +182,12 @@ def test_editing_a_model_source_changes_the_digest_and_run_rebuilds(package_copy
     fuzzy.write_text(fuzzy.read_text() + "\n# edited\n")
     nested_digest, listed = checkout.state()
     assert nested_digest != edited_digest and listed == "stale"
-    adapter = checkout.root / "cosim" / "fmu_slave.py"
-    adapter.write_text(adapter.read_text() + "\n# edited\n")
-    assert checkout.state()[0] != nested_digest
+    digest = nested_digest
+    for module in ("layout.py", "lazy.py", "hosting.py", "fallbacks.py", "fmi2.py"):  # every module the FMU carries
+        adapter = checkout.root / "cosim" / "adapter" / module
+        adapter.write_text(adapter.read_text() + "\n# edited\n")
+        assert checkout.state()[0] != digest, module
+        digest = checkout.state()[0]
 
 
 def test_an_fmu_runs_in_fmpys_own_master_and_matches_the_closed_form(fmu_dir):

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from cosim.core import ecos
-from cosim.export import fmu_path
-from cosim.master import simulate
-from cosim.scenario import load_scenario
-from cosim.system import system_from_dict
+from cosim.fmu.build import fmu_path
+from cosim.io.system_file import system_from_dict
+from cosim.study.runner import simulate
+from cosim.study.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

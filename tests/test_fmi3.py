@@ -2,9 +2,8 @@
 FMI 2.0 path, scipy's solve_ivp, fmpy's own CVODE, and exact sampled-loop solutions."""
 from __future__ import annotations
 
-import dataclasses
-
 import ctypes
+import dataclasses
 import json
 import math
 import os
@@ -19,19 +18,19 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from cosim import export
-from cosim.catalog import get_model, models
-from cosim.components import Component, FmuCache
-from cosim.errors import ConfigurationError, SimulationError
-from cosim.export import build_fmus, fmu_contents_digest, fmu_is_current, fmu_path, verify_fmu
-from cosim.fmi3_components import (
-    Fmi3ModelExchangeComponent, SolverSettings, check_interface,
-    fmi3_component, interfaces_of, make_fmi3_components, model_interfaces, plant_interfaces, read_fmu,
-)
-from cosim.fmi3_slave import derivative_unit
-from cosim.master import FixedStepAlgorithm, simulate
-from cosim.scenario import load_scenario
-from cosim.system import system_from_dict
+from cosim.adapter.layout import derivative_unit
+from cosim.core.catalog import get_model, models
+from cosim.core.errors import ConfigurationError, SimulationError
+from cosim.engine.components import Component, FmuCache
+from cosim.engine.fmi3 import Fmi3ModelExchangeComponent, fmi3_component
+from cosim.engine.fmu_info import check_interface, interfaces_of, model_interfaces, read_fmu
+from cosim.engine.master import FixedStepAlgorithm
+from cosim.engine.settings import SolverSettings
+from cosim.fmu import build
+from cosim.fmu.build import build_fmus, fmu_contents_digest, fmu_is_current, fmu_path, verify_fmu
+from cosim.io.system_file import system_from_dict
+from cosim.study.runner import simulate
+from cosim.study.scenario import load_scenario
 from plant_models.base import Plant
 
 STOP = 1.0  # s of seed 004's 10 s, to keep CI fast
@@ -49,7 +48,7 @@ def fmi3_dir(tmp_path_factory):
 
 def drive(components: list[Component], kinds: dict[str, str], connections: list, step: float,
           stop: float) -> tuple[list[str], np.ndarray, np.ndarray]:
-    """Run ``components`` with cosim.master.FixedStepAlgorithm (Gauss-Seidel) from 0 to ``stop``.
+    """Run ``components`` with cosim.engine.master.FixedStepAlgorithm (Gauss-Seidel) from 0 to ``stop``.
 
     Until the master's ``simulate`` takes interfaces and solvers, this is its loop:
     exchange at every communication point, record, step; every component closed.
@@ -78,7 +77,7 @@ def seed004_system(case: str, stop: float = STOP):
 
 
 def run_fmi3(system, fmi3_dir, interfaces=None, solver=None, fmi2_cs=False):
-    """``system`` through the master's public path, :func:`cosim.master.simulate`: the
+    """``system`` through the master's public path, :func:`cosim.engine.master.simulate`: the
     components named in ``interfaces`` with that interface (``"me"``: FMI 3.0 model
     exchange, integrated by the master with ``solver``), the other catalogue models as
     their FMI 3.0 (or, with ``fmi2_cs``, FMI 2.0) co-simulation FMUs."""
@@ -153,7 +152,7 @@ def test_derivative_units(unit, expected):
 
 def test_build_records_digests_and_verify_detects_tampering(fmu_dir, fmi3_dir, tmp_path, monkeypatch):
     for path in (fmu_path("scara", fmu_dir), fmu_path("scara", fmi3_dir, 3)):
-        info = export.build_info(path)
+        info = build.build_info(path)
         assert info["contents_digest"] == fmu_contents_digest(path)
         verify_fmu(path)
         tampered = tmp_path / path.name
@@ -166,8 +165,8 @@ def test_build_records_digests_and_verify_detects_tampering(fmu_dir, fmi3_dir, t
         with pytest.raises(ConfigurationError, match="contents differ from what was built") as error:
             verify_fmu(tampered)
         assert "\n" not in str(error.value)
-    assert export.build_info(fmu_path("scara", fmi3_dir, 3))["fmi_version"] == "3.0"
-    monkeypatch.setattr(export, "fmi3_source_digest", lambda: "something else")
+    assert build.build_info(fmu_path("scara", fmi3_dir, 3))["fmi_version"] == "3.0"
+    monkeypatch.setattr(build, "fmi3_source_digest", lambda: "something else")
     assert not fmu_is_current(fmu_path("scara", fmi3_dir, 3))
     assert fmu_is_current(fmu_path("scara", fmu_dir))  # FMI 2.0 keeps its own digest
 
@@ -181,7 +180,9 @@ def test_me_plant_with_rk4_matches_the_fmi2_cs_plant(case, fmi2_cs, fmu_dir, fmi
     system = seed004_system(case)
     reference = simulate(system, backend="fmu", fmu_dir=fmu_dir)
     assert reference.completed
-    interfaces = plant_interfaces(system)
+    # what `robocosim run --interface me` loads: every plant (here the one) as model exchange
+    as_me = load_scenario("seed004_scara", cases=[case], interface="me").cases[case].system
+    interfaces = {name: spec.interface for name, spec in as_me.components.items() if spec.interface == "me"}
     assert interfaces == {"plant": "me"}
     columns, t, rows = run_fmi3(system, fmi3_dir if not fmi2_cs else fmu_dir, interfaces, SolverSettings("rk4"),
                                 fmi2_cs=fmi2_cs)
@@ -453,13 +454,15 @@ def test_unknown_solver_and_bad_tolerances_are_one_line_errors():
     with pytest.raises(ConfigurationError) as error:
         SolverSettings(substeps=0)
     assert "substeps must be a positive integer" in one_line(error)
-    with pytest.raises(ConfigurationError) as error:
-        SolverSettings.from_experiment({"solver": "cvode", "rtol": -1.0}, "s.toml: ")
-    assert one_line(error) == "s.toml: experiment.rtol must be a positive number, got -1.0"
-    with pytest.raises(ConfigurationError) as error:
-        SolverSettings.from_experiment({"solver": "dopri"})
-    assert one_line(error) == "experiment.solver: unknown solver 'dopri'; valid: rk4, cvode"
-    assert SolverSettings.from_experiment({"step": 0.001, "solver": "cvode", "rtol": 1e-8}).rtol == 1e-8
+    # the same settings as a system file gives them (the path users take)
+    base = {"experiment": {"step": 0.001, "stop_time": 0.01},
+            "components": {"plant": {"model": "mass_spring_damper_1", "interface": "me"}}}
+    for experiment, message in (({"solver": "cvode", "rtol": -1.0}, "rtol"), ({"solver": "dopri"}, "dopri")):
+        with pytest.raises(ConfigurationError) as error:
+            system_from_dict({**base, "experiment": {**base["experiment"], **experiment}}, "s.toml")
+        assert one_line(error).startswith("s.toml") and message in one_line(error)
+    system = system_from_dict({**base, "experiment": {**base["experiment"], "solver": "cvode", "rtol": 1e-8}}, "s.toml")
+    assert system.solver_settings().rtol == 1e-8 and system.solver_settings().solver == "cvode"
 
 
 def test_an_fmu_without_model_exchange_is_refused(fmi3_dir):
@@ -469,9 +472,13 @@ def test_an_fmu_without_model_exchange_is_refused(fmi3_dir):
         fmi3_component("ctl", read_fmu(path).variables, path, {}, cache, "me")
     assert one_line(error) == ("ctl (robocosim_scara_computed_torque_fmi3.fmu) has no ModelExchange interface "
                                "(it offers: CoSimulation)")
+    ctl_as_me = seed004_system("sim1")
+    ctl_as_me = dataclasses.replace(ctl_as_me, components={
+        **ctl_as_me.components, "ctl": dataclasses.replace(ctl_as_me.components["ctl"], interface="me")})
     with pytest.raises(ConfigurationError) as error:
-        make_fmi3_components(seed004_system("sim1"), fmi3_dir, cache, {"ctl": "me"})
-    assert one_line(error).startswith("ctl (scara_computed_torque) has no ModelExchange interface")
+        ctl_as_me.validate()
+    # the path users take: the system is refused before any FMU is built or loaded
+    assert 'ctl: interface = "me" needs a plant; scara_computed_torque is a controller' in one_line(error)
     with pytest.raises(ConfigurationError) as error:
         check_interface("hybrid", ("cs", "me"), "plant (scara)")
     assert one_line(error) == "plant (scara): unknown interface 'hybrid'; valid: cs, me"

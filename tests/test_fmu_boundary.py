@@ -16,9 +16,10 @@ import zipfile
 import numpy as np
 import pytest
 
-from cosim.catalog import get_model, models
-from cosim.export import model_description
-from cosim.fmu_slave import LazyEvaluation, VariableSpec, check_value_reference_layout, variable_layout
+from cosim.adapter.layout import VariableSpec, check_value_reference_layout, variable_layout
+from cosim.adapter.lazy import LazyEvaluation
+from cosim.core.catalog import get_model, models
+from cosim.fmu.build import model_description
 
 # -- helpers ------------------------------------------------------------------------------------
 
@@ -28,27 +29,28 @@ import gc, os, random, signal, subprocess, sys, threading, weakref
 # SIGINT on as ignored, and Python then leaves it ignored): these scripts are about Ctrl-C
 signal.signal(signal.SIGINT, signal.default_int_handler)
 import numpy as np
-from cosim.catalog import get_model
-from cosim.components import FmuCache, FmuComponent
-from cosim.export import fmu_path
-from cosim.fmu_slave import ModelSlave
-from cosim.system import ComponentSpec, component_variables
+from cosim.core.catalog import get_model
+from cosim.engine.components import FmuCache
+from cosim.engine.fmi2 import Fmi2CoSimulationComponent
+from cosim.fmu.build import fmu_path
+from cosim.adapter.fmi2 import Fmi2ModelSlave
+from cosim.engine.system import ComponentSpec, component_variables
 FMU_DIR = sys.argv[1]
 
 def component(model, name="c", parameters=None):
     variables = component_variables(ComponentSpec(name, model=model))
     cache = FmuCache()
-    c = FmuComponent(name, variables, fmu_path(model, FMU_DIR), parameters or {}, cache)
+    c = Fmi2CoSimulationComponent(name, variables, fmu_path(model, FMU_DIR), parameters or {}, cache)
     c.connect_inputs([n for n, v in variables.items() if v.causality == "input"])
     c.start(0.0, 1e9)
     return c, cache
 
 slaves = []  # weak references to every slave instance created, to check they are freed
-original_init = ModelSlave.__init__
+original_init = Fmi2ModelSlave.__init__
 def tracking_init(self, **kwargs):
     original_init(self, **kwargs)
     slaves.append(weakref.ref(self))
-ModelSlave.__init__ = tracking_init
+Fmi2ModelSlave.__init__ = tracking_init
 
 def all_slaves_freed():
     gc.collect()
@@ -86,7 +88,7 @@ def test_a_base_exception_in_a_model_fails_the_fmu_cleanly(fmu_dir, raised):
         def advance(self, t, dt):
             raise {raised}
         scara.advance = advance
-        from cosim.errors import SimulationError
+        from cosim.core.errors import SimulationError
         for _ in range(20):
             c, cache = component("scara")
             try:
@@ -154,13 +156,13 @@ def test_an_exception_escaping_into_pythonfmus_wrapper_frees_nothing_alive(fmu_d
     later calls, terminate, free, garbage collection and exit stay healthy, and the slaves
     are still freed in the end. A KeyboardInterrupt is reported to the host as one."""
     result = run_script(f"""
-        from cosim.errors import SimulationError
-        original = ModelSlave.do_step
+        from cosim.core.errors import SimulationError
+        original = Fmi2ModelSlave.do_step
         def do_step(self, t, h):  # replaces the entry point itself: nothing contains this
             raise {raised}
         for _ in range(20):
             c, cache = component("scara")
-            ModelSlave.do_step = do_step
+            Fmi2ModelSlave.do_step = do_step
             try:
                 c.set_inputs(np.zeros(6)); c.get_outputs(); c.do_step(0.0, 1e-3)
                 print("nothing")
@@ -169,7 +171,7 @@ def test_an_exception_escaping_into_pythonfmus_wrapper_frees_nothing_alive(fmu_d
             except SimulationError as error:
                 print("failure" if "escaped" in str(error) else "other-failure")
             finally:
-                ModelSlave.do_step = original
+                Fmi2ModelSlave.do_step = original
             c.get_outputs()  # the wrapper still uses its (over-released) instance
             c.close()
             cache.cleanup()
@@ -184,13 +186,13 @@ def test_an_exception_escaping_into_pythonfmus_wrapper_frees_nothing_alive(fmu_d
 
 def test_sigint_at_random_moments_of_fmu_calls_is_an_interrupt_and_never_a_crash(fmu_dir):
     """Real SIGINTs, delivered at random moments of a closed loop of FMU calls, with Python's
-    default handler (a host that does not defer signals as cosim.interrupts does): every one
+    default handler (a host that does not defer signals as cosim.engine.interrupts does): every one
     ends the loop with KeyboardInterrupt; none is an FMU failure; the process stays healthy.
     Some arrive while the FMU's Python code runs (contained by the adapter), some on entry
     to it (reaching pythonfmu's wrapper, absorbed by the spare references), some in the
     host's code."""
     result = run_script("""
-        from cosim.errors import SimulationError
+        from cosim.core.errors import SimulationError
         random.seed(4)
         outcomes = {"interrupted": 0, "failure": 0, "not-interrupted": 0}
         for _ in range(40):
@@ -247,21 +249,23 @@ def test_the_adapter_finds_the_library_it_runs_in(fmu_dir):
     import _ctypes
     import gc
 
-    from cosim.components import FmuCache, FmuComponent
-    from cosim.export import fmu_path
-    from cosim.fmu_slave import ModelSlave, _loaded_library
-    from cosim.system import ComponentSpec, component_variables
+    from cosim.adapter.fmi2 import Fmi2ModelSlave
+    from cosim.adapter.hosting import loaded_library
+    from cosim.engine.components import FmuCache
+    from cosim.engine.fmi2 import Fmi2CoSimulationComponent
+    from cosim.engine.system import ComponentSpec, component_variables
+    from cosim.fmu.build import fmu_path
 
     cache = FmuCache()
-    c = FmuComponent("c", component_variables(ComponentSpec("c", model="scara")), fmu_path("scara", fmu_dir),
+    c = Fmi2CoSimulationComponent("c", component_variables(ComponentSpec("c", model="scara")), fmu_path("scara", fmu_dir),
                      {}, cache)
     try:
         c.start(0.0, 1.0)
-        slave = next(o for o in gc.get_objects() if isinstance(o, ModelSlave) and o.instance_name == "c")
-        library = _loaded_library(slave.resources, type(slave).__name__)
+        slave = next(o for o in gc.get_objects() if isinstance(o, Fmi2ModelSlave) and o.instance_name == "c")
+        library = loaded_library(slave.resources, type(slave).__name__)
         assert library is not None and hasattr(library, "finalizePythonInterpreter")
         _ctypes.dlclose(library._handle)
-        assert _loaded_library(str(fmu_dir / "nowhere" / "resources"), "robocosim_scara") is None
+        assert loaded_library(str(fmu_dir / "nowhere" / "resources"), "robocosim_scara") is None
     finally:
         c.close()
         cache.cleanup()
@@ -313,11 +317,13 @@ def test_the_layout_check_rejects_other_layouts():
 
 
 def test_the_fmu_carries_the_adapter_that_checks_the_layout(fmu_dir):
-    from cosim.export import fmu_path
+    from cosim.fmu.build import fmu_path
 
     with zipfile.ZipFile(fmu_path("scara", fmu_dir)) as archive:
-        shipped = archive.read("resources/cosim/fmu_slave.py").decode()
+        shipped = archive.read("resources/cosim/adapter/layout.py").decode()
+        names = set(archive.namelist())
     assert "def check_value_reference_layout" in shipped
+    assert {f"resources/cosim/adapter/{m}" for m in ("__init__.py", "fmi2.py", "lazy.py", "hosting.py")} <= names
 
 
 # -- the lazy-evaluation rule --------------------------------------------------------------------
@@ -378,9 +384,9 @@ def test_lazy_evaluation_rule(feedthrough):
 def in_process_slave(model: str, resources):
     """The adapter of ``model``'s FMU as a Python object (no FMU around it), in
     initialization mode."""
-    from cosim.fmu_slave import ModelSlave
+    from cosim.adapter.fmi2 import Fmi2ModelSlave
 
-    cls = type(f"robocosim_{model}", (ModelSlave,), {"model_class": get_model(model)})
+    cls = type(f"robocosim_{model}", (Fmi2ModelSlave,), {"model_class": get_model(model)})
     instance = cls(instance_name="s", resources=str(resources))
     instance.setup_experiment(0.0)
     instance.enter_initialization_mode()
@@ -446,8 +452,8 @@ def test_in_a_host_without_robocosim_every_fmus_resources_folder_stays_on_sys_pa
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
         from fmpy.fmi3 import FMU3Slave
-        from cosim.export import ensure_fmus
-        sys.modules.pop("cosim.export"); sys.modules.pop("cosim")  # built; now a host without it
+        from cosim.fmu.build import ensure_fmus
+        sys.modules.pop("cosim.fmu.build"); sys.modules.pop("cosim")  # built; now a host without it
         for name in [n for n in sys.modules if n.startswith(("cosim.", "plant_models", "controller_models"))]:
             sys.modules.pop(name)
         version = int(sys.argv[1])
@@ -469,7 +475,7 @@ def test_in_a_host_without_robocosim_every_fmus_resources_folder_stays_on_sys_pa
               *[any(p and os.path.realpath(p) == f for p in sys.path) for f in folders])
     """)
     for version in (2, 3):
-        prelude = (f"from cosim.export import ensure_fmus\n"
+        prelude = (f"from cosim.fmu.build import ensure_fmus\n"
                    f"ensure_paths = ensure_fmus(['scara', 'scara_pid'], {str(fmu_dir)!r}, fmi_version={version})\n")
         finished = subprocess.run([sys.executable, "-c", prelude + script, str(version)], capture_output=True,
                                   text=True, timeout=240, cwd=tmp_path)
@@ -480,8 +486,8 @@ def test_in_a_host_without_robocosim_every_fmus_resources_folder_stays_on_sys_pa
 def test_fmu_and_native_evaluate_equally_often(fmu_dir, monkeypatch):
     """Both backends follow the one rule: the same evaluate/advance calls at the same times
     (the FMU, loaded in this process, runs the host's model class)."""
-    from cosim.master import simulate
-    from cosim.system import system_from_dict
+    from cosim.io.system_file import system_from_dict
+    from cosim.study.runner import simulate
 
     system = system_from_dict({
         "experiment": {"step": 0.01, "stop_time": 0.2},
@@ -521,8 +527,8 @@ def test_the_fmu_cache_extracts_an_fmu_rebuilt_at_the_same_path_afresh(fmu_dir, 
     import os
     import shutil
 
-    from cosim.components import FmuCache
-    from cosim.export import fmu_path
+    from cosim.engine.components import FmuCache
+    from cosim.fmu.build import fmu_path
 
     fmu = tmp_path / "m.fmu"
     cache = FmuCache()
@@ -544,7 +550,7 @@ def test_the_fmu_cache_extracts_an_fmu_rebuilt_at_the_same_path_afresh(fmu_dir, 
 def test_an_fmu_loaded_in_process_leaves_no_resources_folder_on_sys_path(fmu_dir, fmi_version):
     """pythonfmu puts the FMU's resources folder (a partial copy of ``cosim``) first on
     ``sys.path``; left there, processes spawned later (Dask's workers, which inherit
-    ``sys.path``) imported that copy and died ("No module named 'cosim.parallel'"); left at
+    ``sys.path``) imported that copy and died ("No module named 'cosim.study.parallel'"); left at
     the end, it still shadowed a robocosim that only an import hook finds (an editable
     install). In a process that runs robocosim the adapter takes it off: after a run no
     FMU's resources folder is on ``sys.path``, and ``cosim`` found along it -- what a
@@ -554,10 +560,9 @@ def test_an_fmu_loaded_in_process_leaves_no_resources_folder_on_sys_path(fmu_dir
     from pathlib import Path
 
     import cosim
-    from cosim.master import simulate
-    from cosim.scenario import load_scenario
-
-    from cosim.components import FmuCache
+    from cosim.engine.components import FmuCache
+    from cosim.study.runner import simulate
+    from cosim.study.scenario import load_scenario
 
     system = load_scenario("seed004_scara", cases=["sim1"], stop_time=0.01).cases["sim1"].system
     cache = FmuCache()  # kept, as a sweep worker's or a notebook's is: the extracted FMUs stay
@@ -565,7 +570,7 @@ def test_an_fmu_loaded_in_process_leaves_no_resources_folder_on_sys_path(fmu_dir
         recording = simulate(system, backend="fmu", fmu_dir=fmu_dir, cache=cache, fmi_version=fmi_version)
         assert recording.completed, recording.error
         resources = [Path(unzipped).resolve() / "resources" for unzipped, _ in cache._dirs.values()]
-        assert len(resources) == 3 and all((r / "cosim" / "fmu_slave.py").is_file() for r in resources), \
+        assert len(resources) == 3 and all((r / "cosim" / "adapter" / "hosting.py").is_file() for r in resources), \
             "the FMUs carry no copy of cosim: the check below would prove nothing"
         on_path = {Path(p).resolve() for p in sys.path if p}
         assert not on_path & set(resources), sys.path

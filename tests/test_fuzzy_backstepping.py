@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_backstepping import HOME, TARGET, closed_loop, nominal_at
 
 from controller_models.backstepping import ContinuumBackstepping
 from controller_models.fuzzy.rules_000 import (
@@ -22,7 +23,6 @@ from controller_models.fuzzy.rules_000 import (
 )
 from controller_models.fuzzy_backstepping import ContinuumFuzzyBackstepping, pd_like_engine
 from plant_models.base import ParameterError
-from test_backstepping import HOME, TARGET, closed_loop, nominal_at
 
 PRINTED_ORDER = ("PB", "PM", "PS", "Z", "NS", "NM", "NB")
 

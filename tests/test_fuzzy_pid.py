@@ -9,8 +9,15 @@ import pytest
 import skfuzzy as fuzz
 
 from controller_models.fuzzy.rules_003 import (
-    INFERRED_CELLS, LABELS, TABLE_4_1, TABLE_4_1_AS_PRINTED, TABLE_5_4, TABLE_4_1_PRINTED,
-    initial_rule_base, table_4_1, table_4_1_as_printed,
+    INFERRED_CELLS,
+    LABELS,
+    TABLE_4_1,
+    TABLE_4_1_AS_PRINTED,
+    TABLE_4_1_PRINTED,
+    TABLE_5_4,
+    initial_rule_base,
+    table_4_1,
+    table_4_1_as_printed,
 )
 from controller_models.fuzzy_pid import RevoluteFLC, RevoluteFLCVoltage
 from plant_models.base import ParameterError

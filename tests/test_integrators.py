@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.catalog import models
+from cosim.core.catalog import models
 from plant_models import errors
 from plant_models.base import ParameterError, Plant
 from plant_models.integrators import rk4_step, trapezoidal_step

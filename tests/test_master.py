@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from cosim.components import FmuComponent
-from cosim.master import simulate
-from cosim.scenario import load_scenario
-from cosim.system import system_from_dict
+from cosim.engine.fmi2 import Fmi2CoSimulationComponent
+from cosim.io.system_file import system_from_dict
+from cosim.study.runner import simulate
+from cosim.study.scenario import load_scenario
 
 MASS, DAMPING, STIFFNESS = 2.0, 1.2, 50.0
 
@@ -134,7 +134,7 @@ def test_fmu_backend_reproduces_native(fmu_dir):
 
 def test_repeated_runs_in_one_process(fmu_dir):
     """pythonfmu 0.7 crashes on the second instance of an FMU in a process unless the
-    generated script compensates (see cosim.export.SCRIPT); many runs must work."""
+    generated script compensates (see cosim.fmu.build.SCRIPT); many runs must work."""
     system = linear_step_system(stop=0.01)
     for _ in range(20):
         assert simulate(system, backend="fmu", fmu_dir=fmu_dir).completed
@@ -178,8 +178,8 @@ def test_large_finite_values_are_not_taken_for_a_divergence():
 
 def test_model_error_inside_an_fmu_is_reported_and_every_instance_closed(fmu_dir, monkeypatch):
     closed = []
-    original = FmuComponent.close
-    monkeypatch.setattr(FmuComponent, "close", lambda self: (closed.append(self.name), original(self)))
+    original = Fmi2CoSimulationComponent.close
+    monkeypatch.setattr(Fmi2CoSimulationComponent, "close", lambda self: (closed.append(self.name), original(self)))
     system = system_from_dict({
         "experiment": {"step": 0.01, "stop_time": 1.0},
         "components": {
@@ -201,11 +201,11 @@ def test_fmu_state_round_trip(fmu_dir):
     """fmi2Get/SetFMUstate restores the PID's integrator: the same steps give the same outputs."""
     system = closed_loop_system("gauss-seidel")
     variables = system.variables("ctl")
-    from cosim.components import FmuCache
-    from cosim.export import fmu_path
+    from cosim.engine.components import FmuCache
+    from cosim.fmu.build import fmu_path
 
     cache = FmuCache()
-    ctl = FmuComponent("ctl", variables, fmu_path("scara_pid", fmu_dir), {"Ki[1]": 5.0}, cache)
+    ctl = Fmi2CoSimulationComponent("ctl", variables, fmu_path("scara_pid", fmu_dir), {"Ki[1]": 5.0}, cache)
     ctl.connect_inputs(["q_ref[1]", "q[1]"])
     try:
         ctl.start(0.0, 1.0)
@@ -249,13 +249,13 @@ def test_failing_fmus_leave_the_process_healthy(fmu_dir):
 
 def test_bad_parameter_reaching_an_fmu_is_reported(fmu_dir):
     """Parameters that bypass the up-front validation (an FMU user's mistake) fail cleanly."""
-    from cosim.components import FmuCache
-    from cosim.export import fmu_path
-    from cosim.system import ComponentSpec, component_variables
+    from cosim.engine.components import FmuCache
+    from cosim.engine.system import ComponentSpec, component_variables
+    from cosim.fmu.build import fmu_path
 
     cache = FmuCache()
     variables = component_variables(ComponentSpec("plant", model="scara"))
-    plant = FmuComponent("plant", variables, fmu_path("scara", fmu_dir), {"m1": -1.0}, cache)
+    plant = Fmi2CoSimulationComponent("plant", variables, fmu_path("scara", fmu_dir), {"m1": -1.0}, cache)
     try:
         plant.start(0.0, 1.0)
         assert np.isnan(plant.get_outputs()).all()

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from cosim.metrics import METRIC_COLUMNS, TrackedSignal, metrics_frame, signal_metrics
+from cosim.analysis.metrics import METRIC_COLUMNS, TrackedSignal, metrics_frame, signal_metrics
 
 ZETA, OMEGA = 0.3, 2.0
 OMEGA_D = OMEGA * math.sqrt(1 - ZETA**2)

@@ -5,13 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_fmi3 import KD, KI, KP, external_fmus, pendulum_sampled_loop  # noqa: F401  (fixture)
 
 import robocosim
 from cosim.cli import main
-from cosim.export import ensure_fmus
-from cosim.scenario import scenario_names
-
-from test_fmi3 import KD, KI, KP, external_fmus, pendulum_sampled_loop  # noqa: F401  (fixture)
+from cosim.fmu.build import ensure_fmus
+from cosim.study.scenario import scenario_names
 
 PAPERS = [name for name in scenario_names() if name.startswith("seed")]
 # short runs: enough steps for the plants to move and the controllers to act

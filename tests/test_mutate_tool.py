@@ -29,8 +29,8 @@ needs_git = pytest.mark.skipif(shutil.which("git") is None or not (ROOT / ".git"
                                reason="copies of the tree are made from what git lists")
 
 #: the mistakes issue 14 names, by the file each lives in: each must be on the list
-NAMED_FILES = {"controller_models/computed_torque.py", "cosim/metrics.py", "cosim/export.py", "cosim/ordering.py",
-               "cosim/results.py", "plant_models/integrators.py", "cosim/master.py"}
+NAMED_FILES = {"controller_models/computed_torque.py", "cosim/analysis/metrics.py", "cosim/fmu/build.py", "cosim/engine/ordering.py",
+               "cosim/io/results.py", "plant_models/integrators.py", "cosim/engine/master.py"}
 
 
 def test_the_list_parses_and_every_snippet_occurs_exactly_once():
@@ -117,7 +117,7 @@ def test_a_mutation_that_breaks_import_cosim_is_killed():
 
 @needs_git
 def test_a_mutation_no_test_can_see_survives():
-    unseen = mutate.Mutation("docstring", "cosim/units.py", "Unit strings in the FMI/Modelica spelling",
+    unseen = mutate.Mutation("docstring", "cosim/core/units.py", "Unit strings in the FMI/Modelica spelling",
                              "Unit strings in the FMI or Modelica spelling", "a docstring edit",
                              ("tests/test_units.py",))
     outcome = _run(unseen)

@@ -18,22 +18,22 @@ import pandas as pd
 import pytest
 from fmpy import read_model_description
 
-from cosim import interrupts
-from cosim.catalog import get_model
-from cosim.claims import Claim, ClaimSide, evaluate_claims
-from cosim.components import FmuCache
-from cosim.errors import ConfigurationError, ResultError, SimulationError
-from cosim.export import build_fmus, ensure_fmus, fmu_is_current, fmu_path, fmu_state, verify_fmu
-from cosim.fmi3_components import Fmi3ModelExchangeComponent, SolverSettings, read_fmu
-from cosim.master import simulate
-from cosim.ordering import Feedthrough, fmu_feedthrough, schedule
-from cosim.results import Result, ResultSet, load_result
-from cosim.runner import run_scenario
-from cosim.scenario import load_scenario, scenario_from_dict
-from cosim.ssp import read_ssp, write_ssp
-from cosim.system import system_from_dict
-from cosim.metrics import TrackedSignal, signal_metrics
-
+from cosim.analysis.claims import Claim, ClaimSide, evaluate_claims
+from cosim.analysis.metrics import TrackedSignal, signal_metrics
+from cosim.core.catalog import get_model
+from cosim.core.errors import ConfigurationError, ResultError, SimulationError
+from cosim.engine import interrupts
+from cosim.engine.components import FmuCache
+from cosim.engine.fmi3 import Fmi3ModelExchangeComponent
+from cosim.engine.fmu_info import read_fmu
+from cosim.engine.ordering import Feedthrough, fmu_feedthrough, schedule
+from cosim.engine.settings import SolverSettings
+from cosim.fmu.build import build_fmus, ensure_fmus, fmu_is_current, fmu_path, fmu_state, verify_fmu
+from cosim.io.results import Result, ResultSet, load_result
+from cosim.io.ssp import read_ssp, write_ssp
+from cosim.io.system_file import system_from_dict
+from cosim.study.runner import run_scenario, simulate
+from cosim.study.scenario import load_scenario, scenario_from_dict
 
 # -- metrics ----------------------------------------------------------------------------------
 
@@ -121,7 +121,7 @@ def test_claims_aggregate_and_compare_as_written():
     results = _set(a=[1.0, 2.0, 6.0], b=[2.0, 2.0, 2.0])
 
     def verdict(lhs, op, rhs, factor=1.0):
-        table = evaluate_claims([Claim("", lhs, op, rhs, factor)], results)
+        table = evaluate_claims([Claim("", lhs, op, rhs, factor)], results.metrics_by_case())
         return table["verdict"].item()
 
     a = lambda signal: ClaimSide("a", "max_abs_error", signal)  # noqa: E731

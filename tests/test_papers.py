@@ -35,7 +35,7 @@ import pandas as pd
 import pytest
 
 import robocosim
-from cosim.scenario import load_scenario
+from cosim.study.scenario import load_scenario
 
 pytestmark = pytest.mark.slow
 

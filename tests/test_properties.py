@@ -12,14 +12,13 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
+from test_reliability import bad_inputs
 
 import robocosim
-from cosim.errors import RobocosimError
-from cosim.report import format_result_set, plot_result_set
-from cosim.scenario import load_scenario, scenario_from_dict
-from cosim.system import load_toml
-
-from test_reliability import bad_inputs
+from cosim.core.errors import RobocosimError
+from cosim.io.system_file import load_toml
+from cosim.presentation.terminal import format_result_set, plot_result_set
+from cosim.study.scenario import load_scenario, scenario_from_dict
 
 BASE = tomllib.loads(bad_inputs.BASE)
 FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

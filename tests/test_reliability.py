@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 import robocosim
-from cosim.errors import ResultError, RunInterrupted
+from cosim.core.errors import ResultError, RunInterrupted
 
 ROOT = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("bad_inputs", ROOT / "tools" / "bad_inputs.py")
@@ -114,7 +114,7 @@ def test_interrupt_saves_what_was_done(tmp_path, fmu_dir, backend, signum, statu
 
 def test_interrupt_in_the_api_is_a_keyboard_interrupt(tmp_path, fmu_dir):
     """A script's Ctrl-C handler sees a KeyboardInterrupt that carries the partial result."""
-    from cosim import interrupts
+    from cosim.engine import interrupts
 
     scenario = tmp_path / "long.toml"
     scenario.write_text(LONG)

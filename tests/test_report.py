@@ -17,14 +17,14 @@ import lxml.html
 import numpy
 import pytest
 
+from cosim.analysis.claims import Claim
 from cosim.cli import main
-from cosim.claims import Claim
-from cosim.errors import ConfigurationError
-from cosim.reporting.html import FIDELITY_DOC, fidelity_sections, slug
-from cosim.reporting.papers import papers
-from cosim.reporting.reproduce import paper_scenarios
-from cosim.results import PaperFigure, load_result
-from cosim.scenario import load_scenario, scenario_from_dict, scenario_path
+from cosim.core.errors import ConfigurationError
+from cosim.io.results import PaperFigure, load_result
+from cosim.presentation.papers import papers
+from cosim.presentation.report import FIDELITY_DOC, fidelity_sections, slug
+from cosim.study.reproduce import paper_scenarios
+from cosim.study.scenario import load_scenario, scenario_from_dict, scenario_path
 
 SHORT = 0.05  # s: every case runs, the controllers act, nothing of the papers' lengths
 
@@ -310,8 +310,8 @@ def test_figure_rows_give_a_signal_unit_only_to_metrics_in_that_unit(short_run):
 
 
 def test_identical_traces_say_so_in_the_legend():
-    from cosim.metrics import TrackedSignal
-    from cosim.reporting.figures import _same_as_earlier
+    from cosim.analysis.metrics import TrackedSignal
+    from cosim.presentation.figures import _same_as_earlier
 
     t = [0.0, 1.0, 2.0]
     one = [TrackedSignal("joint 1", "deg", numpy.array(t), numpy.array([0.0, 1.0, 0.5]), numpy.zeros(3))]
@@ -324,7 +324,7 @@ def test_identical_traces_say_so_in_the_legend():
 def test_the_inset_repeats_the_papers_levels_not_the_rise_time_marker(short_run):
     """The rise-time marker is a horizontal segment at 90 %, not a level: the inset must not
     draw it across (it did, and stretched the inset's scale down to 90 %)."""
-    from cosim.reporting import figures
+    from cosim.presentation import figures
 
     _, out = short_run
     results = load_result(out / "seed001_continuum")

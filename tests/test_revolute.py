@@ -10,7 +10,12 @@ import pytest
 
 from plant_models.base import ParameterError
 from plant_models.revolute import (
-    LINKS_CH2, LINKS_CH5, RevoluteArm, RevoluteArmDC, forward_kinematics, inverse_kinematics,
+    LINKS_CH2,
+    LINKS_CH5,
+    RevoluteArm,
+    RevoluteArmDC,
+    forward_kinematics,
+    inverse_kinematics,
 )
 
 RNG = np.random.default_rng(3)

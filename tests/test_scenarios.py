@@ -4,8 +4,8 @@ from __future__ import annotations
 import pytest
 
 import robocosim
-from cosim.scenario import load_scenario, scenario_names
-from cosim.system import system_from_dict
+from cosim.io.system_file import system_from_dict
+from cosim.study.scenario import load_scenario, scenario_names
 
 
 @pytest.mark.parametrize("name", scenario_names())

@@ -17,14 +17,14 @@ import pandas as pd
 import pytest
 
 import robocosim
+from cosim.analysis.claims import ClaimSide, evaluate_claims
+from cosim.analysis.metrics import METRIC_COLUMNS
 from cosim.cli import main
-from cosim.errors import ConfigurationError, SimulationError
-from cosim.master import simulate
-from cosim.metrics import METRIC_COLUMNS
-from cosim.results import PaperFigure, Result, ResultSet
-from cosim.claims import ClaimSide, evaluate_claims
-from cosim.scenario import load_scenario
-from cosim.system import system_from_dict
+from cosim.core.errors import ConfigurationError, SimulationError
+from cosim.io.results import PaperFigure, Result, ResultSet
+from cosim.io.system_file import system_from_dict
+from cosim.study.runner import simulate
+from cosim.study.scenario import load_scenario
 from plant_models.base import ParameterError
 from plant_models.continuum import Continuum
 
@@ -292,7 +292,7 @@ def test_001_claims_hold_on_the_paper_own_numbers():
     paper. (000 prints figures only for BSC, so none of its orderings can be checked so.)"""
     loaded = load_scenario("seed001_continuum")
     paper = paper_results("seed001_continuum")
-    verdicts = evaluate_claims(loaded.claims, paper)
+    verdicts = evaluate_claims(loaded.claims, paper.metrics_by_case())
     assert len(verdicts) == len(loaded.claims) >= 10
     failing = verdicts[verdicts["verdict"] != "holds"]
     assert failing.empty, failing.to_string()

@@ -16,16 +16,18 @@ import pytest
 import robocosim
 from controller_models.fuzzy.rules_003 import TABLE_4_1, TABLE_5_4
 from controller_models.self_learning import format_rule_bases, parse_rule_bases
+from cosim.analysis.claims import ClaimSide, evaluate_claims
+from cosim.analysis.metrics import METRIC_COLUMNS
 from cosim.cli import main
-from cosim.components import FmuCache, FmuComponent
-from cosim.errors import ConfigurationError
-from cosim.export import fmu_path
-from cosim.master import simulate
-from cosim.metrics import METRIC_COLUMNS
-from cosim.results import PaperFigure, Result, ResultSet
-from cosim.claims import ClaimSide, evaluate_claims
-from cosim.scenario import load_scenario
-from cosim.system import ComponentSpec, component_variables, system_from_dict
+from cosim.core.errors import ConfigurationError
+from cosim.engine.components import FmuCache
+from cosim.engine.fmi2 import Fmi2CoSimulationComponent
+from cosim.engine.system import ComponentSpec, component_variables
+from cosim.fmu.build import fmu_path
+from cosim.io.results import PaperFigure, Result, ResultSet
+from cosim.io.system_file import system_from_dict
+from cosim.study.runner import simulate
+from cosim.study.scenario import load_scenario
 
 TABLES = ("seed003_table5_1", "seed003_table5_2", "seed003_table5_3", "seed003_table5_5")
 JOINTS = ("joint 1", "joint 2", "joint 3")
@@ -104,7 +106,7 @@ def test_the_learned_rule_base_is_the_fmu_state(fmu_dir):
     name = "revolute_self_learning_flc"
     variables = component_variables(ComponentSpec("ctl", model=name))
     cache = FmuCache()
-    ctl = FmuComponent("ctl", variables, fmu_path(name, fmu_dir), {"rules": "table 4-1"}, cache)
+    ctl = Fmi2CoSimulationComponent("ctl", variables, fmu_path(name, fmu_dir), {"rules": "table 4-1"}, cache)
     inputs = [f"{port}[{i}]" for port in ("q_ref", "qd_ref") for i in (1, 2, 3)]
     ctl.connect_inputs(inputs)
     h = 1e-4
@@ -242,7 +244,7 @@ def test_claims_hold_on_the_thesis_own_numbers(scenario):
 
     checkable = [c for c in loaded.claims if printed(c.lhs) and printed(c.rhs)]
     assert len(checkable) >= 4
-    verdicts = evaluate_claims(checkable, paper)
+    verdicts = evaluate_claims(checkable, paper.metrics_by_case())
     assert len(verdicts) == len(checkable)
     failing = verdicts[verdicts["verdict"] != "holds"]
     assert failing.empty, failing.to_string()

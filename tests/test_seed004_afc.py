@@ -6,11 +6,13 @@ import numpy as np
 import pytest
 
 import robocosim
-from cosim.components import FmuCache, FmuComponent
-from cosim.errors import ConfigurationError, SimulationError
-from cosim.export import fmu_path
-from cosim.master import simulate
-from cosim.system import ComponentSpec, component_variables, system_from_dict
+from cosim.core.errors import ConfigurationError, SimulationError
+from cosim.engine.components import FmuCache
+from cosim.engine.fmi2 import Fmi2CoSimulationComponent
+from cosim.engine.system import ComponentSpec, component_variables
+from cosim.fmu.build import fmu_path
+from cosim.io.system_file import system_from_dict
+from cosim.study.runner import simulate
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +53,7 @@ def test_adapted_theta_is_the_fmu_state(fmu_dir):
     restore the same inputs give the same outputs; a fresh instance does not."""
     variables = component_variables(ComponentSpec("ctl", model="scara_adaptive_fuzzy"))
     cache = FmuCache()
-    ctl = FmuComponent("ctl", variables, fmu_path("scara_adaptive_fuzzy", fmu_dir), {}, cache)
+    ctl = Fmi2CoSimulationComponent("ctl", variables, fmu_path("scara_adaptive_fuzzy", fmu_dir), {}, cache)
     ctl.connect_inputs(["q_ref[1]", "q_ref[2]", "q_ref[3]"])
     try:
         ctl.start(0.0, 1.0)

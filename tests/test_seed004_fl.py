@@ -35,8 +35,8 @@ def test_exact_model_error_obeys_the_designed_linear_dynamics(fmu_dir):
     data = robocosim.load_scenario("seed004_scara").cases["sim1"].data
     data["components"]["ref"]["parameters"] = {"profile": "step", "q0": [0.01, 0.01, 0.001], "q1": [0.01, 0.01, 0.001]}
     data["experiment"].update(step=1e-4, stop_time=1.0)
-    from cosim.master import simulate
-    from cosim.system import system_from_dict
+    from cosim.io.system_file import system_from_dict
+    from cosim.study.runner import simulate
 
     rec = simulate(system_from_dict(data), backend="native")
     t = rec.time

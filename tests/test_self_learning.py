@@ -10,7 +10,9 @@ import pytest
 from controller_models.fuzzy.rules_003 import TABLE_4_1, TABLE_5_4
 from controller_models.fuzzy_pid import RevoluteFLC
 from controller_models.self_learning import (
-    RevoluteSelfLearningFLC, format_rule_bases, parse_rule_bases,
+    RevoluteSelfLearningFLC,
+    format_rule_bases,
+    parse_rule_bases,
 )
 from plant_models.base import ParameterError
 

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_backstepping import HOME, TARGET, closed_loop, nominal_at
 
 from controller_models.backstepping import ContinuumBackstepping
 from controller_models.self_tuning_backstepping import BASIS_SIZE, ContinuumSelfTuningBackstepping
 from plant_models.base import ParameterError
-from test_backstepping import HOME, TARGET, closed_loop, nominal_at
 
 
 def test_without_tuning_and_adaptation_it_is_backstepping_with_gains_k1_k2():

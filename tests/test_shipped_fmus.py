@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.catalog import models
-from cosim.components import NativeComponent
-from cosim.export import ensure_fmus
-from cosim.fmu_slave import variable_layout
+from cosim.adapter.layout import variable_layout
+from cosim.core.catalog import models
+from cosim.engine.components import NativeComponent
+from cosim.fmu.build import ensure_fmus
 
 STEP, STEPS = 1e-3, 25
 ISOLATED_PACKAGES = ("numpy", "numpy.libs", "scipy", "scipy.libs", "fmpy", "lxml", "attrs", "attr")
@@ -164,7 +164,8 @@ def test_every_fmu_runs_its_own_sources_as_the_native_model(version, fmu_dir, fm
     for name, inputs in jobs.items():
         got = shipped[name]
         # the FMU imported the packages it carries, from its own extraction folder
-        assert "plant_models" in got["modules"] and "cosim.fmu_slave" in got["modules"], name
+        package = catalogue[name].__module__.split(".")[0]  # plant_models or controller_models
+        assert package in got["modules"] and f"cosim.adapter.fmi{version}" in got["modules"], name
         columns, expected, texts = native_rows(catalogue[name], inputs)
         assert got["outputs"] == columns, name
         rows = np.array(got["rows"], dtype=float)

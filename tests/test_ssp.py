@@ -1,4 +1,4 @@
-"""SSP 1.0 export and import (cosim/ssp.py): schema, content, round trip, a third-party SSP, bad input."""
+"""SSP 1.0 export and import (cosim/io/ssp.py): schema, content, round trip, a third-party SSP, bad input."""
 from __future__ import annotations
 
 import math
@@ -9,16 +9,22 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from third_party_fmus import (
+    PD_DEFAULTS,
+    PENDULUM_DEFAULTS,
+    build_third_party_fmus,
+    pd_torque,
+    pendulum_derivatives,
+    write_pendulum_ssp,
+)
 
-from cosim.errors import ConfigurationError
-from cosim.master import simulate
-from cosim.scenario import load_scenario
-from cosim.ssp import (ROBOCOSIM_NS, SSC_NS, SSD_NS, SSV_NS, export_scenario_ssp, read_ssp, validate_ssd,
-                       write_ssp)
-from cosim.system import component_variables, system_from_dict
-
-from third_party_fmus import (PD_DEFAULTS, PENDULUM_DEFAULTS, build_third_party_fmus, pd_torque,
-                              pendulum_derivatives, write_pendulum_ssp)
+from cosim.core.errors import ConfigurationError
+from cosim.engine.system import component_variables
+from cosim.io.ssp import ROBOCOSIM_NS, SSC_NS, SSD_NS, SSV_NS, read_ssp, validate_ssd, write_ssp
+from cosim.io.system_file import system_from_dict
+from cosim.study.export import export_scenario_ssp
+from cosim.study.runner import simulate
+from cosim.study.scenario import load_scenario
 
 NS = {"ssd": SSD_NS, "ssc": SSC_NS, "ssv": SSV_NS, "rc": ROBOCOSIM_NS}
 STOP = 0.3
@@ -104,7 +110,7 @@ def test_export_carries_components_connectors_connections_parameters_and_experim
 def test_parameter_files_variant_reads_back_the_same(tmp_path, fmu_dir):
     from lxml import etree
 
-    from cosim.export import ensure_fmus
+    from cosim.fmu.build import ensure_fmus
 
     system = _case_system("sim2")
     built = ensure_fmus(sorted({s.model for s in system.components.values()}), fmu_dir)

@@ -8,12 +8,18 @@ import json
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from third_party_fmus import (
+    PD_DEFAULTS,
+    PENDULUM_DEFAULTS,
+    build_third_party_fmus,
+    pd_torque,
+    pendulum_derivatives,
+    write_pendulum_ssp,
+)
 
 import robocosim
 from cosim.cli import main
-from cosim.errors import ConfigurationError
-from third_party_fmus import PD_DEFAULTS, PENDULUM_DEFAULTS, build_third_party_fmus, pd_torque, pendulum_derivatives
-from third_party_fmus import write_pendulum_ssp
+from cosim.core.errors import ConfigurationError
 
 PLANT = {"theta0": 0.6, "d": 0.1, "l": 0.5}
 CONTROLLER = {"Kp": 20.0, "Kd": 4.0, "theta_ref": 0.2}

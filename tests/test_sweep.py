@@ -1,4 +1,4 @@
-"""Sweeps (cosim/sweep.py, cosim/parallel.py): expansion, validation, faults, resume, and rows
+"""Sweeps (cosim/study/sweep.py, cosim/study/parallel.py): expansion, validation, faults, resume, and rows
 equal to the same runs done one by one.
 
 The fault tests use a third-party FMU written here with plain pythonfmu: a ramp ``y = gain *
@@ -24,10 +24,10 @@ import pandas as pd
 import pytest
 
 import robocosim
-from cosim.errors import ConfigurationError
-from cosim.scenario import load_scenario, scenario_from_dict, scenario_names, scenario_path
-from cosim.system import load_toml
-from cosim.sweep import (GridAxis, SweepSpec, parse_grid, parse_random, plan_sweep, run_sweep, sweep_frame)
+from cosim.core.errors import ConfigurationError
+from cosim.io.system_file import load_toml
+from cosim.study.scenario import load_scenario, scenario_from_dict, scenario_names, scenario_path
+from cosim.study.sweep import GridAxis, SweepSpec, parse_grid, parse_random, plan_sweep, run_sweep, sweep_frame
 
 RAMP_SCRIPT = '''"""A ramp y = gain * t beside its reference r = t; aborts the process or outputs NaN on request."""
 import ctypes
@@ -367,7 +367,7 @@ def test_a_local_cluster_that_loses_every_worker_fails_the_rest_instead_of_hangi
     returns instead of waiting for ever."""
     import threading
 
-    from cosim import parallel
+    from cosim.study import parallel
 
     monkeypatch.setattr(parallel, "WORKERLESS_GRACE", 2.0)
     clusters = []
@@ -410,7 +410,7 @@ def test_an_external_scheduler_without_workers_is_waited_for_with_a_warning(ramp
 
     from dask.distributed import LocalCluster
 
-    from cosim import parallel
+    from cosim.study import parallel
 
     monkeypatch.setattr(parallel, "WORKERLESS_NOTICE", 0.5)
     cluster = LocalCluster(n_workers=0, threads_per_worker=1, processes=True, dashboard_address=None,
@@ -425,7 +425,7 @@ def test_an_external_scheduler_without_workers_is_waited_for_with_a_warning(ramp
 
         joiner = threading.Thread(target=join_later, daemon=True)
         joiner.start()
-        with caplog.at_level(logging.WARNING, logger="cosim.parallel"):
+        with caplog.at_level(logging.WARNING, logger="cosim.study.parallel"):
             table = robocosim.sweep(ramp_scenario, grid={"ramp.gain": [0.5, 1.0, 1.5]},
                                     scheduler=cluster.scheduler_address, out=tmp_path / "s")
         joiner.join(timeout=5)

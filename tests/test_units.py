@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from cosim.units import UnitError, conversion_factor, parse_unit
+from cosim.core.units import UnitError, conversion_factor, parse_unit
 
 
 def test_base_units():

@@ -29,9 +29,9 @@ from scipy.linalg import expm
 
 import robocosim
 from cosim.cli import main
-from cosim.export import fmu_path
-from cosim.ordering import Feedthrough, fmu_feedthrough
-from cosim.scenario import load_scenario
+from cosim.engine.ordering import Feedthrough, fmu_feedthrough
+from cosim.fmu.build import fmu_path
+from cosim.study.scenario import load_scenario
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -91,7 +91,7 @@ def test_timeseries_files_hold_what_run_returned(written, case):
 def test_the_timeseries_csv_round_trips_awkward_names_and_values(tmp_path):
     """Names that need CSV quoting (a Modelica array ``x[1,2]``, a quote) and values at the
     edges of the doubles read back exactly, with the header pandas would write."""
-    from cosim.results import write_timeseries_csv
+    from cosim.io.results import write_timeseries_csv
 
     values = [0.0, -0.0, 1e-300, 5e-324, 1.7976931348623157e308, 0.1, 1 / 3, -12345678901234.5, float("inf")]
     frame = pd.DataFrame({"fmu.x[1,2]": values, 'a."b"': values[::-1], "plain.q[1]": np.arange(len(values)) * 0.1},
@@ -688,7 +688,7 @@ def test_a_copied_or_pickled_model_is_its_own_and_goes_on_as_the_original():
     import copy
     import pickle
 
-    from cosim.catalog import models
+    from cosim.core.catalog import models
 
     def copies(model):
         return [copy.deepcopy(model), pickle.loads(pickle.dumps(model))]

@@ -1,0 +1,1 @@
+"""Lowest layer: what every other layer may use -- errors, units, the model catalogue, ecos's loader."""

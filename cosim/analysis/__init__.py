@@ -1,0 +1,1 @@
+"""Pure computations on results: metrics of tracked signals, claims over metric tables."""

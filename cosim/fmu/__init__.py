@@ -1,0 +1,1 @@
+"""Building FMUs: identity and paths, model descriptions, packaging, provenance (digests)."""

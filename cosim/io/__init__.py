@@ -1,0 +1,1 @@
+"""Formats: the scenario schema, SSP read and write, result files, atomic storage."""

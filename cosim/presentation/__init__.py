@@ -1,0 +1,1 @@
+"""What users look at: terminal tables, the HTML report, figures."""

@@ -1,0 +1,1 @@
+"""Studies: scenarios, the runner, parallel runs on Dask, sweeps, reproduce."""
