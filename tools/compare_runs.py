@@ -79,6 +79,7 @@ PARTS = ("native", "fmu", "cli")
 VOLATILE = ("wall_time_s", "created", "versions")
 PACKAGES = ("robocosim", "numpy", "scipy", "pandas", "pyarrow", "fmpy", "pythonfmu", "pythonfmu3", "pydantic")
 _WALL = re.compile(r"\d+(?:\.\d+)?(?:e[-+]?\d+)? s wall")
+_PROGRESS = re.compile(r"\d+%\|.*\|\s*\d+/\d+")  # a tqdm bar: "simulating:  90%|####  | 4525/5000 [...]"
 _TIMESTAMP = re.compile(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(?:\.\d+)?(?:[+-]\d\d:\d\d|Z)?")
 
 
@@ -306,6 +307,14 @@ def _mask_text(text: str, masks: list[tuple[str, str]]) -> str:
     return text
 
 
+def _without_progress(text: str) -> str:
+    """Text without tqdm's progress bars (which appear or not with the machine's speed) and
+    the blank lines they leave."""
+    lines = text.replace("\r", "\n").split("\n")
+    kept = [line for line in lines if line.strip() and not _PROGRESS.search(line)]
+    return "".join(line + "\n" for line in kept)
+
+
 def _frame_digest(frame: pd.DataFrame) -> str:
     digest = hashlib.sha256()
     digest.update(_canonical([list(map(str, frame.columns)), [str(t) for t in frame.dtypes],
@@ -359,10 +368,11 @@ def capture_cli(root: Path) -> dict[str, Any]:
         relative = path.relative_to(work).as_posix()
         files[relative] = {"kind": "directory"} if path.is_dir() else _describe_file(path, masks)
     capture = {"command": shlex.join(["robocosim", *CLI_ARGS]), "returncode": done.returncode,
-               "stdout": _mask_text(done.stdout, masks), "stderr": _mask_text(done.stderr, masks),
+               "stdout": _mask_text(done.stdout, masks), "stderr": _mask_text(_without_progress(done.stderr), masks),
                "files": files, "wall_time_s": wall}
     (root / "cli" / "stdout.txt").write_text(capture["stdout"])
     (root / "cli" / "stderr.txt").write_text(capture["stderr"])
+    (root / "cli" / "stderr_raw.txt").write_text(done.stderr)  # with progress bars; not compared
     (root / "cli" / "capture.json").write_text(json.dumps(capture, indent=1, allow_nan=True) + "\n")
     return capture
 

@@ -165,3 +165,10 @@ def test_cases_that_carry_run_in_one_group_with_their_source():
 def test_a_directory_that_is_not_a_recording_is_one_line(tmp_path):
     with pytest.raises(SystemExit, match="is not a recording"):
         compare_runs.compare(tmp_path, tmp_path)
+
+
+def test_progress_bars_in_cli_stderr_are_left_out_and_the_rest_kept():
+    bar = "simulating:  90%|\u2588\u2588\u2588\u2588\u2588\u2588\u2588\u2588\u2588 | 4525/5000 [00:02<00:00, 2261.65step/s]"
+    slow = f"running s / sim1 ...\n\n{bar}\r{' ' * 60}\rrunning s / sim2 ...\nrobocosim: warning: w\n"
+    fast = "running s / sim1 ...\nrunning s / sim2 ...\nrobocosim: warning: w\n"
+    assert compare_runs._without_progress(slow) == compare_runs._without_progress(fast) == fast
