@@ -631,6 +631,13 @@ def compare(root_a: Path, root_b: Path, show: int = 20) -> int:
         parts = ", ".join(f"{p} @ {i['revision'][:12]}{' (dirty)' if i['dirty'] else ''}"
                           for p, i in manifest["parts"].items())
         print(f"{label}: {root}  ({parts})")
+    for part in [p for p in manifest_a["parts"] if p in manifest_b["parts"]]:
+        versions_a = manifest_a["parts"][part].get("versions", {})
+        versions_b = manifest_b["parts"][part].get("versions", {})
+        changed = [f"{k} {versions_a.get(k)} vs {versions_b.get(k)}" for k in dict.fromkeys([*versions_a, *versions_b])
+                   if versions_a.get(k) != versions_b.get(k)]
+        if changed:  # a difference may come from a package, not from the change under test
+            print(f"note: {part} recorded with other versions: {'; '.join(changed)}")
     runs_a, runs_b = manifest_a["runs"], manifest_b["runs"]
     only_a = [r for r in runs_a if r not in runs_b]
     only_b = [r for r in runs_b if r not in runs_a]
