@@ -85,9 +85,10 @@ _TIMESTAMP = re.compile(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(?:\.\d+)?(?:[+-]\d\d:\d
 
 # --------------------------------------------------------------------------- helpers
 
-def _git(*args: str) -> str:
+def _git(checkout: str, *args: str) -> str:
+    """git in the checkout robocosim is imported from (not where this script lies)."""
     try:
-        return subprocess.run(["git", *args], cwd=Path(__file__).resolve().parent, capture_output=True,
+        return subprocess.run(["git", *args], cwd=checkout, capture_output=True,
                               text=True, check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
@@ -403,13 +404,14 @@ def record(root: Path, parts: list[str], workers: int, fmu_dir: Path | None, arg
     manifest_path = root / "manifest.json"
     manifest = _load_manifest(root) if manifest_path.is_file() else {
         "format": FORMAT, "runs": {}, "parts": {}, "cli": None}
-    revision, dirty = _git("rev-parse", "HEAD"), bool(_git("status", "--porcelain", "--untracked-files=no"))
+    checkout = str(Path(robocosim.__file__).resolve().parents[1])
+    revision = _git(checkout, "rev-parse", "HEAD")
+    dirty = bool(_git(checkout, "status", "--porcelain", "--untracked-files=no"))
     for part, info in manifest["parts"].items():
         if info["revision"] != revision or info["dirty"] != dirty:
             print(f"compare_runs: note: part {part} of {root} was recorded at {info['revision'][:12]}"
                   f"{' (dirty)' if info['dirty'] else ''}, now at {revision[:12]}{' (dirty)' if dirty else ''}",
                   file=sys.stderr)
-    checkout = str(Path(robocosim.__file__).resolve().parents[1])
     own_fmu_dir = fmu_dir is None and "fmu" in parts
     fmus = Path(tempfile.mkdtemp(prefix="compare_runs_fmus_")) if own_fmu_dir else fmu_dir
     masks = [(str(fmus.resolve()), "<FMU_DIR>")] if fmus is not None else []
@@ -418,7 +420,7 @@ def record(root: Path, parts: list[str], workers: int, fmu_dir: Path | None, arg
     try:
         for part in parts:
             start = time.perf_counter()
-            info = {"revision": revision, "dirty": dirty, "versions": _versions(),
+            info = {"revision": revision, "dirty": dirty, "checkout": checkout, "versions": _versions(),
                     "command": shlex.join([Path(sys.executable).name, *argv]),
                     "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                     "workers": workers}
