@@ -10,7 +10,7 @@ case a 0.2 s, case b 300 s at a 1 ms step), waits until case b has started, wait
 0.5-2 s, sends the signal and measures the time from the signal to the process's exit.
 Reported per signal and backend: the exit codes, the message, the statuses saved
 (``load_result``) and the median / largest stop time. The issue's promise is "within a
-second"; tests/test_reliability.py checks the outcome, this script the time.
+second"; tests/end_to_end/test_reliability.py checks the outcome, this script the time.
 """
 from __future__ import annotations
 

@@ -3,7 +3,7 @@
 Markers (registered in pyproject.toml):
 
 ``slow``
-    A paper's full-length experiment (``tests/test_papers.py``). CI runs them (``.ci/run``
+    A paper's full-length experiment (``tests/papers/test_papers.py``). CI runs them (``.ci/run``
     runs plain ``pytest``); ``pytest -m "not slow"`` leaves them out locally.
 ``consistency``
     A self-consistency check: the FMU path against the native path, a state, text or

@@ -31,7 +31,7 @@ stops (``--no-baseline`` skips it, e.g. for a quick ``--only``).
 
 A mutation whose snippet is not found exactly once in its file is an error of the list (the
 code changed under it): the pass reports it and exits non-zero, so the list cannot rot
-silently. ``tests/test_mutate_tool.py`` checks this in CI.
+silently. ``tests/tools/test_mutate_tool.py`` checks this in CI.
 
 Exit status: 0 if every mutation run was killed; 1 if one survived or could not be judged;
 2 for an error of the list or of the environment.

@@ -1,7 +1,7 @@
 """Symbolic derivation of the continuum robot's model (001 eqs. 1-16) from its energies.
 
 Not part of robocosim (sympy is not a dependency): the closed forms it prints are written
-out in plant_models/continuum.py, and tests/test_continuum.py checks them numerically by an
+out in plant_models/continuum.py, and tests/models/test_continuum.py checks them numerically by an
 independent route. Rerun with ``pip install sympy && python docs/derivations/continuum_lagrangian.py``.
 """
 import sympy as sp

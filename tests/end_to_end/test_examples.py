@@ -11,7 +11,7 @@ import pandas as pd
 
 import robocosim
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "compare_cases.py"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "compare_cases.py"
 
 
 def test_compare_cases_prints_writes_and_plots_what_the_results_hold(tmp_path):

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("mutate", ROOT / "tools" / "mutate.py")
 mutate = importlib.util.module_from_spec(_spec)
 sys.modules["mutate"] = mutate
@@ -29,7 +29,7 @@ needs_git = pytest.mark.skipif(shutil.which("git") is None or not (ROOT / ".git"
                                reason="copies of the tree are made from what git lists")
 
 #: the mistakes issue 14 names, by the file each lives in: each must be on the list
-NAMED_FILES = {"controller_models/computed_torque.py", "cosim/analysis/metrics.py", "cosim/fmu/build.py", "cosim/engine/ordering.py",
+NAMED_FILES = {"controller_models/computed_torque.py", "cosim/analysis/metrics.py", "cosim/fmu/build.py", "cosim/engine/fmu_info.py",
                "cosim/io/results.py", "plant_models/integrators.py", "cosim/engine/master.py"}
 
 
@@ -99,7 +99,7 @@ def test_a_mutation_of_the_list_is_applied_to_a_copy_and_killed_by_its_selection
     before = _digest(ROOT / mutation.file)
     outcome = _run(mutation)
     assert outcome.status == "killed", outcome.output[-3000:]
-    assert outcome.first_failure.startswith("tests/test_units.py::")
+    assert outcome.first_failure.startswith("tests/core/test_units.py::")
     assert _digest(ROOT / mutation.file) == before  # this tree is never touched
 
 
@@ -109,7 +109,7 @@ def test_a_mutation_that_breaks_import_cosim_is_killed():
     the copy, the copy's broken ``cosim`` would not be imported and this would survive."""
     broken = mutate.Mutation("broken-import", "cosim/__init__.py", '"""Everything that knows about FMI',
                              'raise ImportError("mutated copy")\n"""Everything that knows about FMI',
-                             "cosim cannot be imported", ("tests/test_units.py",))
+                             "cosim cannot be imported", ("tests/core/test_units.py",))
     outcome = _run(broken)
     assert outcome.status == "killed", outcome.output[-3000:]
     assert "mutated copy" in outcome.output
@@ -119,6 +119,6 @@ def test_a_mutation_that_breaks_import_cosim_is_killed():
 def test_a_mutation_no_test_can_see_survives():
     unseen = mutate.Mutation("docstring", "cosim/core/units.py", "Unit strings in the FMI/Modelica spelling",
                              "Unit strings in the FMI or Modelica spelling", "a docstring edit",
-                             ("tests/test_units.py",))
+                             ("tests/core/test_units.py",))
     outcome = _run(unseen)
     assert outcome.status == "survived", outcome.output[-3000:]

@@ -14,6 +14,7 @@ from controller_models.self_learning import (
     format_rule_bases,
     parse_rule_bases,
 )
+from cosim.core.catalog import get_model
 from plant_models.base import ParameterError
 
 RNG = np.random.default_rng(11)
@@ -136,3 +137,17 @@ def test_rule_base_parameter_errors():
     three = " | ".join([TABLE_4_1, TABLE_5_4["ZR"], TABLE_5_4["PZ"]])
     bases = RevoluteSelfLearningFLC(rules=three).R
     assert np.all(bases[1] == 0.0) and bases[0][0][0] == -6.0
+
+
+def test_self_learning_credits_a_deviation_beyond_half_the_tolerance_band():
+    """sl-tolerance-band. Thesis eq. 4-10: C = 0 if |delta| <= b/2, else sgn(delta).
+    At e = 2, ec = 0 (levels) the desired dec/dt is -reach k e; a measured rate that deviates
+    by delta = 0.15 (b = 0.2) earns credit 0.15: dR = learn_rate 0.15 W = 0.003 W;
+    delta = 0.05 earns nothing."""
+    flc = get_model("revolute_self_learning_flc")()
+    k = flc.p.GE[0] / flc.p.GC[0]
+    e, ec, activation = np.full(3, 2.0), np.zeros(3), np.ones((3, 13, 13))
+    for delta, expected in ((0.15, 0.02 * 0.15), (0.05, 0.0)):
+        rate = np.full(3, -flc.p.reach * k * 2.0 + delta * k * 2.0)
+        change = flc.rule_changes(e, ec, rate, activation)
+        np.testing.assert_allclose(change, expected, rtol=1e-12, atol=1e-15)

@@ -5,7 +5,7 @@ record (``"instance.variable"``) and returns a :class:`Trajectories`: times ``t_
 ``k = 0 .. n``, and one column per signal, so that engines compare row by row. Runners
 import their engine lazily; ``available(name)`` says whether an engine can run here.
 
-Used by ``tests/test_engines.py`` and ``benchmarks/bench_ssp_engines.py``. The pythonfmu
+Used by ``tests/end_to_end/test_engines.py`` and ``benchmarks/bench_ssp_engines.py``. The pythonfmu
 FMUs these engines load run in this process and import this process's ``plant_models`` /
 ``controller_models`` (docs/ssp.md).
 """

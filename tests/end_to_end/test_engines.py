@@ -9,11 +9,11 @@ cannot run.
 """
 from __future__ import annotations
 
-import engines
 import numpy as np
 import pytest
-from engines import available, fmpy_sets_strings, jacobi_from_zero_inputs, run_robocosim
-from third_party_fmus import build_third_party_fmus, write_pendulum_ssp
+from helpers import engines
+from helpers.engines import available, fmpy_sets_strings, jacobi_from_zero_inputs, run_robocosim
+from helpers.third_party_fmus import build_third_party_fmus, write_pendulum_ssp
 
 from cosim.study.export import export_scenario_ssp
 

@@ -92,3 +92,20 @@ def test_a_diverged_motion_leaves_nan_and_a_genuine_error_is_raised():
 
 def test_parameter_error_lives_in_plant_models_errors():
     assert ParameterError is errors.ParameterError
+
+
+def test_a_trapezoidal_step_from_rest_converges_to_the_exact_implicit_trapezoid():
+    """trapezoidal-tolerance-absolute. For x' = A x + B u from x = 0 the implicit trapezoid is
+    x+ = (I - hA/2)^-1 h B u. At rest the iteration's tolerance is the absolute 1e-12 of
+    ``TRAPEZOIDAL_TOLERANCE * (1 + max|x|)``; a purely relative one (zero at rest) leaves a few
+    per cent of such steps alternating between two floating-point neighbours until "did not
+    converge". 1000 random damped oscillators, each step must converge to the closed form."""
+    from plant_models.integrators import trapezoidal_step
+
+    rng = np.random.default_rng(2024)
+    for _ in range(1000):
+        k, c, u, h = rng.uniform(1, 1000), rng.uniform(0, 20), rng.uniform(-10, 10), rng.uniform(1e-4, 1e-2)
+        x = trapezoidal_step(lambda t, x: [x[1], -k * x[0] - c * x[1] + u], 0.0, [0.0, 0.0], h)
+        a = np.array([[0.0, 1.0], [-k, -c]])
+        exact = np.linalg.solve(np.eye(2) - 0.5 * h * a, np.array([0.0, h * u]))
+        np.testing.assert_allclose(x, exact, rtol=0, atol=1e-11)

@@ -8,6 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from cosim.core.catalog import get_model
 from plant_models.base import ParameterError
 from plant_models.revolute import (
     LINKS_CH2,
@@ -233,3 +234,14 @@ def test_inverse_kinematics_inverts_forward_kinematics():
             assert np.all(relative <= 1e-12) if elbow == "up" else np.all(relative >= -1e-12)
     with pytest.raises(ParameterError, match="reach"):
         inverse_kinematics(np.array([2.0, 0.0, 0.0]), *LINKS_CH5)
+
+
+def test_the_revolute_arm_limits_its_command_but_not_the_disturbance():
+    """revolute-saturation-includes-disturbance. At rest at q = 0, joint 1 sees
+    D11 = J + m1 l1^2 + m2 (l1 + l2)^2 = 0.5 + 3.6 + 19.6 = 23.7 kg.m2 and no other torque:
+    a command of 2000 N.m is limited to 1000, the 300 N.m disturbance adds on top."""
+    arm = get_model("revolute")()
+    arm.input["tau"][:] = [2000.0, 0.0, 0.0]
+    arm.input["tau_dist"][:] = [300.0, 0.0, 0.0]
+    qdd1 = arm.derivatives(0.0, arm.x.tolist())[3]
+    assert qdd1 == pytest.approx(1300.0 / 23.7, rel=1e-12)

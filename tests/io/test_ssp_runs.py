@@ -7,8 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-from third_party_fmus import (
+from helpers.third_party_fmus import (
     PD_DEFAULTS,
     PENDULUM_DEFAULTS,
     build_third_party_fmus,
@@ -16,6 +15,7 @@ from third_party_fmus import (
     pendulum_derivatives,
     write_pendulum_ssp,
 )
+from scipy.integrate import solve_ivp
 
 import robocosim
 from cosim.cli import main

@@ -33,7 +33,7 @@ from cosim.engine.ordering import Feedthrough, fmu_feedthrough
 from cosim.fmu.build import fmu_path
 from cosim.study.scenario import load_scenario
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+README = Path(__file__).resolve().parents[2] / "README.md"
 
 
 def run_cli(capsys, *args) -> tuple[int, str, str]:

@@ -6,9 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from helpers.systems import SOURCE_INTO_MASSES
 from scipy.linalg import expm
 
+from cosim.engine.components import FmuCache
 from cosim.engine.fmi2 import Fmi2CoSimulationComponent
+from cosim.fmu.build import fmu_path
 from cosim.io.system_file import system_from_dict
 from cosim.study.runner import simulate
 from cosim.study.scenario import load_scenario
@@ -201,8 +204,6 @@ def test_fmu_state_round_trip(fmu_dir):
     """fmi2Get/SetFMUstate restores the PID's integrator: the same steps give the same outputs."""
     system = closed_loop_system("gauss-seidel")
     variables = system.variables("ctl")
-    from cosim.engine.components import FmuCache
-    from cosim.fmu.build import fmu_path
 
     cache = FmuCache()
     ctl = Fmi2CoSimulationComponent("ctl", variables, fmu_path("scara_pid", fmu_dir), {"Ki[1]": 5.0}, cache)
@@ -249,9 +250,7 @@ def test_failing_fmus_leave_the_process_healthy(fmu_dir):
 
 def test_bad_parameter_reaching_an_fmu_is_reported(fmu_dir):
     """Parameters that bypass the up-front validation (an FMU user's mistake) fail cleanly."""
-    from cosim.engine.components import FmuCache
     from cosim.engine.system import ComponentSpec, component_variables
-    from cosim.fmu.build import fmu_path
 
     cache = FmuCache()
     variables = component_variables(ComponentSpec("plant", model="scara"))
@@ -317,3 +316,35 @@ def test_a_controller_failing_on_its_start_values_in_jacobi_says_so(backend, fmu
     assert "\n" not in jacobi.error
     data["experiment"]["algorithm"] = "gauss-seidel"
     assert simulate(system_from_dict(data), backend=backend, fmu_dir=fmu_dir).completed
+
+
+def test_a_transformed_connection_beside_a_plain_one_drives_free_masses_as_written():
+    """master-transform-all, master-transform-order. Unit masses at rest, forces held from
+    t = 0: tau1 = 2 * 1 + 0.5 = 2.5 and tau2 = 2, so q_i = tau_i t^2 / 2 (RK4 is exact on it)."""
+    recording = simulate(system_from_dict(SOURCE_INTO_MASSES), backend="native")
+    assert recording.completed, recording.error
+    t = recording.time
+    q = recording.values[:, [recording.columns.index(f"plant.q[{i}]") for i in (1, 2, 3)]]
+    np.testing.assert_allclose(q[:, 0], 2.5 * t**2 / 2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(q[:, 1], 2.0 * t**2 / 2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(q[:, 2], 0.0, atol=0)
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_an_infinite_output_stops_the_run_at_once_naming_it():
+    """master-nonfinite-nan-only. A PID with Kp = 1e308 commands 1e308 * 10 = inf at t = 0:
+    the run stops there, naming ctl.tau[1] and the value, before anything is recorded."""
+    system = system_from_dict({
+        "experiment": {"step": 0.01, "stop_time": 0.1},
+        "components": {
+            "ref": {"model": "joint_reference_3", "parameters": {"profile": "step", "q1": [10.0, 0.0, 0.0]}},
+            "ctl": {"model": "scara_pid", "parameters": {"Kp": 1e308}},
+            "plant": {"model": "scara"},
+        },
+        "connections": {"ref.q_ref": "ctl.q_ref", "ref.qd_ref": "ctl.qd_ref", "plant.q": "ctl.q",
+                        "plant.qd": "ctl.qd", "ctl.tau": "plant.tau"},
+    })
+    recording = simulate(system, backend="native")
+    assert recording.status == "failed"
+    assert recording.error == "non-finite value (inf) in ctl.tau[1] at t = 0 s"
+    assert len(recording.time) == 0

@@ -27,7 +27,13 @@ from cosim.engine.fmu_info import check_interface, interfaces_of, model_interfac
 from cosim.engine.master import FixedStepAlgorithm
 from cosim.engine.settings import SolverSettings
 from cosim.fmu import build
-from cosim.fmu.build import build_fmus, fmu_contents_digest, fmu_is_current, fmu_path, verify_fmu
+from cosim.fmu.build import (
+    build_fmus,
+    fmu_contents_digest,
+    fmu_is_current,
+    fmu_path,
+    verify_fmu,
+)
 from cosim.io.system_file import system_from_dict
 from cosim.study.runner import simulate
 from cosim.study.scenario import load_scenario
@@ -666,3 +672,52 @@ def test_shipped_sources_run_without_robocosim(fmu_dir, fmi3_dir, tmp_path):
         assert out["cs"]["q_ref[1]"][k] == reference.output["q_ref"][0]
         assert out["cs"]["qd_ref[2]"][k] == reference.output["qd_ref"][1]
     assert np.ptp(out["me"]["q[2]"]) > 0.01 and np.ptp(out["cs"]["qd_ref[2]"]) > 0.1
+
+
+OMEGA = 10.0  # rad/s: m = 1, k = 100
+
+
+def _oscillator_error(fmu: Path, solver: SolverSettings, parameters: dict, step: float = 0.05,
+                      stop: float = 1.0) -> tuple[float, int]:
+    """Largest |q - cos(omega t)| of the undamped oscillator from q = 1 integrated by the
+    master as model exchange, and the number of derivative evaluations it took."""
+    cache = FmuCache()
+    plant = Fmi3ModelExchangeComponent("plant", read_fmu(fmu).variables, fmu,
+                                       {"k[1]": OMEGA**2, "q0[1]": 1.0, **parameters}, cache, None, solver)
+    try:
+        plant.connect_inputs([])
+        plant.start(0.0, stop)
+        worst = 0.0
+        for k in range(int(round(stop / step))):
+            plant.do_step(k * step, step)
+            worst = max(worst, abs(plant.get_outputs()[0] - math.cos(OMEGA * (k + 1) * step)))
+        return worst, plant.derivative_calls
+    finally:
+        plant.close()
+        cache.cleanup()
+
+
+@pytest.fixture(scope="module")
+def oscillator_fmu(tmp_path_factory):
+    return build_fmus(["mass_spring_damper_1"], tmp_path_factory.mktemp("me"), fmi_version=3)[0]
+
+
+def test_model_exchange_rk4_takes_the_plants_substeps(oscillator_fmu):
+    """me-substeps-ignored. RK4 is fourth order: four substeps per interval divide the error
+    against the closed form cos(omega t) by about 4^4 = 256 (omega h = 0.5 here)."""
+    coarse, calls1 = _oscillator_error(oscillator_fmu, SolverSettings("rk4"), {"substeps": 1})
+    fine, calls4 = _oscillator_error(oscillator_fmu, SolverSettings("rk4"), {"substeps": 4})
+    assert calls4 == 4 * calls1
+    assert 150 < coarse / fine < 300
+
+
+def test_cvode_takes_its_relative_tolerance_and_largest_step(oscillator_fmu):
+    """cvode-rtol-from-atol, cvode-max-step-ignored. With atol negligible, CVODE's error
+    follows rtol (a looser rtol, a larger error against the closed form); max_step = 1 ms
+    over 1 s needs at least 1000 steps, each at least one derivative evaluation."""
+    loose, _ = _oscillator_error(oscillator_fmu, SolverSettings("cvode", rtol=1e-3, atol=1e-12), {})
+    tight, free_calls = _oscillator_error(oscillator_fmu, SolverSettings("cvode", rtol=1e-8, atol=1e-12), {})
+    assert loose > 100 * tight
+    _, bounded_calls = _oscillator_error(oscillator_fmu, SolverSettings("cvode", rtol=1e-8, atol=1e-12,
+                                                                        max_step=1e-3), {})
+    assert bounded_calls >= 1000 > free_calls

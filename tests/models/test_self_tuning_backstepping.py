@@ -13,6 +13,7 @@ from test_backstepping import HOME, TARGET, closed_loop, nominal_at
 
 from controller_models.backstepping import ContinuumBackstepping
 from controller_models.self_tuning_backstepping import BASIS_SIZE, ContinuumSelfTuningBackstepping
+from cosim.core.catalog import get_model
 from plant_models.base import ParameterError
 
 
@@ -77,3 +78,21 @@ def test_parameter_errors_are_clear():
         ContinuumSelfTuningBackstepping(sigma_max=0.5)
     with pytest.raises(ParameterError, match=r"Gamma\[\d\] = -1 is below its minimum 0"):
         ContinuumSelfTuningBackstepping(Gamma=(-1.0,) + (12.0,) * 5)
+
+
+def test_self_tuning_gains_scale_with_the_magnitude_of_nu():
+    """stbs-gain-scale-signed. With theta = 0 the self-tuning law is backstepping with gains
+    K (1 + |nu|): for nu = +-0.5 it commands exactly what plain backstepping with
+    Kp = Kd = 1.5 K commands."""
+    tuned = get_model("continuum_self_tuning_backstepping")()
+    plain = get_model("continuum_backstepping")(Kp=1.5 * tuned.p.K1, Kd=1.5 * tuned.p.K2)
+    target = np.array([0.27, 0.23, 0.20, 0.05, -0.04, 0.03])
+    for controller in (tuned, plain):
+        controller.input["q_ref"][:] = target
+        controller.input["q"][:] = target - np.array([0.01, -0.005, 0.004, 0.02, 0.01, -0.01])
+        controller.input["qd"][:] = [0.02, 0.0, -0.01, 0.1, 0.0, 0.05]
+    plain.evaluate(0.0)
+    for nu in (0.5, -0.5):
+        tuned.nu[:] = nu
+        tuned.evaluate(0.0)
+        np.testing.assert_allclose(tuned.output["F"], plain.output["F"], rtol=1e-12, atol=1e-12)

@@ -3,7 +3,7 @@ one self-contained HTML page, with the verdicts ``robocosim run`` prints.
 
 The expected verdicts come from outside the report's code: ``robocosim show`` of the same
 result directories (the text ``robocosim run`` prints, parsed here), a separate ``robocosim
-run`` of one scenario, and -- at full length (slow) -- the verdicts ``tests/test_papers.py``
+run`` of one scenario, and -- at full length (slow) -- the verdicts ``tests/papers/test_papers.py``
 asserts. The expected numbers of rows come from the scenario files, counted here.
 """
 from __future__ import annotations
@@ -264,12 +264,12 @@ def test_notes_of_claims_and_figures_round_trip_and_are_checked():
         scenario_from_dict(data, "seed004.toml")
 
 
-# -- full length: the verdicts tests/test_papers.py asserts ---------------------------------------
+# -- full length: the verdicts tests/papers/test_papers.py asserts ---------------------------------------
 
 @pytest.mark.slow
 def test_full_reproduce_has_the_verdicts_the_papers_tests_assert(tmp_path_factory, fmu_dir):
     """``robocosim reproduce`` at the papers' lengths: each scenario's saved results pass the
-    claim and figure checks of tests/test_papers.py, and the page shows those verdicts."""
+    claim and figure checks of tests/papers/test_papers.py, and the page shows those verdicts."""
     import test_papers as papers_tests
 
     out = tmp_path_factory.mktemp("full") / "results"

@@ -18,7 +18,7 @@ import pytest
 import robocosim
 from cosim.core.errors import ResultError, RunInterrupted
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("bad_inputs", ROOT / "tools" / "bad_inputs.py")
 bad_inputs = importlib.util.module_from_spec(_spec)
 sys.modules["bad_inputs"] = bad_inputs

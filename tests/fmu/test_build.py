@@ -5,6 +5,7 @@ import importlib
 import json
 import os
 import pickle
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -16,10 +17,12 @@ import pandas as pd
 import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
+from helpers.fmu_files import rewritten
 
-from cosim.core.catalog import models
+from cosim.core.catalog import get_model, models
+from cosim.core.errors import ConfigurationError
 from cosim.fmu import build
-from cosim.fmu.build import fmu_path, model_identifier
+from cosim.fmu.build import build_fmus, ensure_fmus, fmu_is_current, fmu_path, fmu_state, model_identifier, verify_fmu
 
 
 def test_every_model_has_a_valid_fmu(fmu_dir):
@@ -226,3 +229,45 @@ def test_inputs_declare_their_start_values_element_by_element(fmu_dir):
         assert [start[f"{prefix}[{i}]"] for i in range(1, 7)] == [0.0] * 6
     with pytest.raises(ValueError, match="2 start values for 3 elements"):
         Port("q", 3, start=(0.1, 0.2))
+
+
+def test_declared_dependencies_are_the_inputs_by_the_fmi_2_index(fmu_dir):
+    """md-dependencies-zero-based. FMI 2.0 (2.2.8): dependencies are 1-based indices into
+    ModelVariables. Read by fmpy, every output of a controller depends on exactly its inputs,
+    a plant's outputs on nothing."""
+    for name in ("scara_computed_torque", "revolute_flc", "scara"):
+        description = read_model_description(str(fmu_path(name, fmu_dir)))
+        inputs = {v.name for v in description.modelVariables if v.causality == "input"}
+        expected = inputs if get_model(name).feedthrough else set()
+        for output in description.outputs:
+            assert {d.name for d in output.dependencies} == expected, (name, output.variable.name)
+
+
+def _lunar_gravity(text: str) -> str:
+    """The start value of the parameter g set to the Moon's."""
+    return re.sub(r'(name="g".*?start=")[^"]*', r"\g<1>1.62", text, count=1, flags=re.S)
+
+
+def test_a_changed_model_description_is_detected(fmu_dir, tmp_path):
+    """verify-python-only. An FMU is code and data: a start value edited in modelDescription.xml
+    after the build is a changed FMU."""
+    source = fmu_path("scara", fmu_dir)
+    verify_fmu(source)
+    tampered = rewritten(source, tmp_path / source.name, _lunar_gravity)
+    with pytest.raises(ConfigurationError, match="contents differ from what was built"):
+        verify_fmu(tampered)
+
+
+def test_fmi3_fmus_are_current_after_a_build_and_a_changed_one_is_refused(tmp_path):
+    """fmu-state-fmi3-digest, build-modified-replaced. Right after a build an FMI 3.0 FMU is
+    'built' (not stale, so not rebuilt); one changed after its build is refused by the
+    next run's ensure_fmus, not silently replaced."""
+    (path,) = build_fmus(["scara"], tmp_path, fmi_version=3)
+    assert fmu_is_current(path) and fmu_state(path) == "built"
+    before = path.stat().st_mtime_ns
+    assert ensure_fmus(["scara"], tmp_path, fmi_version=3) == {"scara": path}
+    assert path.stat().st_mtime_ns == before
+    rewritten(path, tmp_path / "tmp.fmu", _lunar_gravity).replace(path)
+    assert fmu_state(path) == "modified"
+    with pytest.raises(ConfigurationError, match="contents differ from what was built"):
+        ensure_fmus(["scara"], tmp_path, fmi_version=3)

@@ -15,7 +15,6 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
@@ -27,7 +26,7 @@ import robocosim
 from cosim.core.errors import ConfigurationError
 from cosim.io.system_file import load_toml
 from cosim.study.scenario import load_scenario, scenario_from_dict, scenario_names, scenario_path
-from cosim.study.sweep import GridAxis, SweepSpec, parse_grid, parse_random, plan_sweep, run_sweep, sweep_frame
+from cosim.study.sweep import GridAxis, SweepSpec, parse_grid, parse_random, plan_sweep
 
 RAMP_SCRIPT = '''"""A ramp y = gain * t beside its reference r = t; aborts the process or outputs NaN on request."""
 import ctypes
@@ -37,7 +36,7 @@ import time
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
-ctypes.pythonapi.Py_IncRef(ctypes.py_object(globals()))  # NTNU-IHB/PythonFMU#228 (tests/third_party_fmus.py)
+ctypes.pythonapi.Py_IncRef(ctypes.py_object(globals()))  # NTNU-IHB/PythonFMU#228 (tests/helpers/third_party_fmus.py)
 
 
 class Ramp(Fmi2Slave):

@@ -9,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-SOAK = Path(__file__).resolve().parents[1] / "benchmarks" / "soak_cli.py"
+SOAK = Path(__file__).resolve().parents[2] / "benchmarks" / "soak_cli.py"
 
 
 def test_a_small_soak_of_the_cli_has_no_crash_and_no_unexpected_exit():

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-from third_party_fmus import (
+from helpers.systems import SOURCE_INTO_MASSES
+from helpers.third_party_fmus import (
     PD_DEFAULTS,
     PENDULUM_DEFAULTS,
     build_third_party_fmus,
@@ -17,9 +17,11 @@ from third_party_fmus import (
     pendulum_derivatives,
     write_pendulum_ssp,
 )
+from scipy.integrate import solve_ivp
 
 from cosim.core.errors import ConfigurationError
 from cosim.engine.system import component_variables
+from cosim.fmu.build import ensure_fmus, fmu_path
 from cosim.io.ssp import ROBOCOSIM_NS, SSC_NS, SSD_NS, SSV_NS, read_ssp, validate_ssd, write_ssp
 from cosim.io.system_file import system_from_dict
 from cosim.study.export import export_scenario_ssp
@@ -110,7 +112,6 @@ def test_export_carries_components_connectors_connections_parameters_and_experim
 def test_parameter_files_variant_reads_back_the_same(tmp_path, fmu_dir):
     from lxml import etree
 
-    from cosim.fmu.build import ensure_fmus
 
     system = _case_system("sim2")
     built = ensure_fmus(sorted({s.model for s in system.components.values()}), fmu_dir)
@@ -345,3 +346,28 @@ def test_export_refuses_what_one_ssp_cannot_hold(fmu_dir, tmp_path):
     with pytest.raises(ConfigurationError, match="cannot be one SSP"):
         export_scenario_ssp(chained, case, [], tmp_path / "x.ssp", fmu_dir=fmu_dir)
     assert not any(tmp_path.iterdir())
+
+
+SSC = "{http://ssp-standard.org/SSP1/SystemStructureCommon}"
+
+
+def test_an_exported_transformation_is_the_ssp_linear_transformation_and_runs_back(fmu_dir, tmp_path):
+    """ssp-export-transformation-swapped. SSP 1.0: ssc:LinearTransformation factor and offset
+    mean target = factor * source + offset. The written attributes, what our reader makes of
+    them, and the run of the SSP (free masses, as in the native test above) all agree."""
+    from lxml import etree
+
+    system = system_from_dict(SOURCE_INTO_MASSES)
+    paths = {name: fmu_path(spec.model, fmu_dir) for name, spec in system.components.items()}
+    path = write_ssp(system, paths, tmp_path / "masses.ssp")
+    with zipfile.ZipFile(path) as archive:
+        root = etree.fromstring(archive.read("SystemStructure.ssd"))
+    (linear,) = root.iter(f"{SSC}LinearTransformation")
+    assert (float(linear.get("factor")), float(linear.get("offset"))) == (2.0, 0.5)
+    back = read_ssp(path, tmp_path / "x")
+    (connection,) = [c for c in back.description().connections if c.target == ("plant", "tau[1]")]
+    assert (connection.factor, connection.offset) == (2.0, 0.5)
+    recording = simulate(back.description(), backend="fmu", fmu_dir=fmu_dir)
+    t = recording.time
+    np.testing.assert_allclose(recording.values[:, recording.columns.index("plant.q[1]")], 2.5 * t**2 / 2,
+                               rtol=0, atol=1e-12)

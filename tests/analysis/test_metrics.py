@@ -137,3 +137,40 @@ def test_metrics_frame_layout():
     assert list(frame.index) == ["joint 1", "joint 2"]
     assert list(frame.columns) == ["unit", *METRIC_COLUMNS]
     assert frame.loc["joint 2", "unit"] == "mm"
+
+
+def test_itae_weights_the_error_by_the_time_since_the_start():
+    """metrics-itae-absolute-time. A constant error 1 over [t0, t0 + T] has
+    ITAE = int_0^T tau dtau = T^2 / 2 whatever t0 (the trapezoidal rule is exact on the ramp)."""
+    for t0 in (0.0, 2.0, 100.0):
+        t = t0 + np.linspace(0.0, 3.0, 31)
+        m = signal_metrics(TrackedSignal("y", "", t, np.zeros_like(t), np.ones_like(t)))
+        assert m["itae"] == pytest.approx(4.5, rel=1e-12), t0
+
+
+def test_control_effort_is_the_zero_order_hold_integral():
+    """metrics-effort-right-value. u = t on a grid of h = 0.1 over [0, 1], each sample held for
+    one step: h sum_{k=0}^{9} (k h)^2 = h^3 * 285 = 0.285 (the last sample is held past the end
+    of the run, so it is not counted)."""
+    t = np.linspace(0.0, 1.0, 11)
+    m = signal_metrics(TrackedSignal("y", "", t, np.zeros_like(t), np.zeros_like(t), control=t.copy()))
+    assert m["control_effort"] == pytest.approx(0.285, rel=1e-12)
+
+
+def test_iae_integrates_the_magnitude_of_a_sign_changing_error():
+    """metrics-iae-signed. e = sin t over one period: int |sin t| dt = 4 (the signed integral is 0)."""
+    t = np.linspace(0.0, 2.0 * math.pi, 20001)
+    m = signal_metrics(TrackedSignal("y", "", t, np.zeros_like(t), np.sin(t)))
+    assert m["iae"] == pytest.approx(4.0, abs=1e-6)
+    assert m["mean_error"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_settling_time_of_a_delayed_first_order_step_counts_from_the_jump():
+    """metrics-step-start. Reference 0 -> 1 at t = 1 s (sampled every 0.1 s), response
+    1 - exp(-(t - 1)): it enters the 2 % band for good ln(50) s after the jump (crossing
+    interpolated between samples: error ~1e-3 s here, far below one sample)."""
+    t = np.round(np.arange(0.0, 10.0001, 0.1), 12)
+    r = np.where(t >= 1.0, 1.0, 0.0)
+    y = np.where(t >= 1.0, 1.0 - np.exp(-(t - 1.0)), 0.0)
+    m = signal_metrics(TrackedSignal("y", "", t, y, r))
+    assert m["settling_time_s"] == pytest.approx(math.log(50.0), abs=2e-3)
