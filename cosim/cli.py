@@ -152,6 +152,7 @@ def _warn(results: object) -> None:
 def _sweep(args: argparse.Namespace) -> int:
     import shlex
 
+    from cosim.io.results import STATUSES
     from cosim.io.storage import check_target
     from cosim.study.scenario import scenario_path
     from cosim.study.sweep import signal_values, sweep
@@ -166,7 +167,7 @@ def _sweep(args: argparse.Namespace) -> int:
                   scheduler=args.scheduler, out=out, keep_timeseries=args.keep_timeseries, resume=args.resume,
                   plot=args.plot, progress=not args.quiet, command=command)
     info = frame.attrs["sweep"]
-    counts = {s: int((frame["status"] == s).sum()) for s in ("completed", "failed", "interrupted")}
+    counts = {s: int((frame["status"] == s).sum()) for s in STATUSES}
     seed = f", seed {info['seed']}" if info.get("seed") is not None else ""
     print(f"{info['scenario']} / {info['name']}: {len(frame)} runs, {counts['completed']} completed, "
           f"{counts['failed']} failed{seed}")

@@ -1,7 +1,10 @@
-"""Small pieces of wording and identity that every layer's messages and records share."""
+"""Small pieces of wording, identity and command-line text that every layer shares."""
 from __future__ import annotations
 
-__all__ = ["article", "robocosim_version"]
+import tomllib
+from typing import Any
+
+__all__ = ["article", "robocosim_version", "option_value"]
 
 
 def article(word: str) -> str:
@@ -17,3 +20,12 @@ def robocosim_version() -> str:
         return version("robocosim")
     except PackageNotFoundError:
         return "0+unknown"
+
+
+def option_value(raw: str) -> Any:
+    """A value as ``--set`` and ``--grid`` take it: TOML syntax (``1e-3``, ``[1, 2]``,
+    ``"text"``, ``true``), else the bare word itself as a string."""
+    try:
+        return tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw

@@ -40,6 +40,7 @@ import numpy as np
 from cosim.adapter.layout import VariableSpec, variable_layout
 from cosim.core.catalog import get_model
 from cosim.core.errors import ConfigurationError
+from cosim.core.text import article
 from cosim.engine.fmu_info import check_interface, check_model_exchange, read_fmu
 from cosim.engine.ordering import feedthrough_of, schedule
 from cosim.engine.settings import ALGORITHMS, INTERFACES, SOLVERS, SolverSettings
@@ -336,8 +337,8 @@ def _check_connections(system: SystemDescription, problems: list[str]) -> None:
                 told.add(key)
             if spec.causality != role:
                 problems.append(
-                    f"{where}: connection {connection}: {instance}.{variable} is {_article(spec.causality)} "
-                    f"{spec.causality}, not {_article(role)} {role}")
+                    f"{where}: connection {connection}: {instance}.{variable} is {article(spec.causality)} "
+                    f"{spec.causality}, not {article(role)} {role}")
                 ok = False
             elif spec.type != "Real":
                 problems.append(
@@ -363,10 +364,6 @@ def _check_size(system: SystemDescription, problems: list[str]) -> None:
             f"{system.source}: {rows:.3g} communication points x {columns} outputs would record "
             f"{gigabytes:.3g} GB; at most {MAX_RECORDED_VALUES * 8 / 1e9:g} GB are allowed "
             "(use a larger step or a shorter run)")
-
-
-def _article(word: str) -> str:
-    return "an" if word[0] in "aeiou" else "a"
 
 
 def flatten_parameters(instance: str, values: dict[str, Any], variables: dict[str, VariableSpec],

@@ -48,6 +48,7 @@ from cosim.adapter.fmi3 import Fmi3ModelSlave
 from cosim.adapter.layout import FMI3_TYPES, VariableSpec, fmi3_layout, variable_layout
 from cosim.core.catalog import get_model, models
 from cosim.core.errors import BuildError, ConfigurationError
+from cosim.core.text import robocosim_version
 from cosim.core.units import UnitError, parse_unit
 
 __all__ = [
@@ -74,15 +75,6 @@ def _check_version(fmi_version: int) -> None:
     if fmi_version not in FMI_VERSIONS:
         raise ConfigurationError(
             f"unknown FMI version {fmi_version!r}; valid: {', '.join(map(str, FMI_VERSIONS))}")
-
-
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("robocosim")
-    except PackageNotFoundError:
-        return "0+unknown"
 
 
 def default_fmu_dir() -> Path:
@@ -219,8 +211,8 @@ def model_description(model_class: type, guid: str) -> bytes:
         "guid": guid,
         "description": model_class.description,
         "author": "robocosim",
-        "version": _version(),
-        "generationTool": f"robocosim {_version()} (pythonfmu {pythonfmu.__version__})",
+        "version": robocosim_version(),
+        "generationTool": f"robocosim {robocosim_version()} (pythonfmu {pythonfmu.__version__})",
         "generationDateAndTime": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "variableNamingConvention": "structured",
         "numberOfEventIndicators": "0",
@@ -323,8 +315,8 @@ def model_description3(model_class: type, token: str) -> bytes:
         "instantiationToken": token,
         "description": model_class.description,
         "author": "robocosim",
-        "version": _version(),
-        "generationTool": f"robocosim {_version()} (pythonfmu3 {pythonfmu3.__version__})",
+        "version": robocosim_version(),
+        "generationTool": f"robocosim {robocosim_version()} (pythonfmu3 {pythonfmu3.__version__})",
         "generationDateAndTime": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "variableNamingConvention": "structured",
     })
@@ -532,13 +524,13 @@ def build_fmu(name: str, directory: Path | None = None, fmi_version: int = 2) ->
                 raise BuildError(str(error)) from None
         script_text = _script(SCRIPT3, model_class, identifier, "cosim.adapter.fmi3", adapter=adapter)
         info.update({"fmi_version": "3.0", "interfaces": ["cs", "me"] if adapter == "Fmi3PlantSlave" else ["cs"],
-                     "source_digest": fmi3_source_digest(), "robocosim": _version(),
+                     "source_digest": fmi3_source_digest(), "robocosim": robocosim_version(),
                      "pythonfmu3": pythonfmu3.__version__})
         description, compress_all = model_description3(model_class, token), True
     else:
         builder = FmuBuilder
         script_text = _script(SCRIPT, model_class, identifier, "cosim.adapter.fmi2")
-        info.update({"source_digest": source_digest(), "robocosim": _version(), "pythonfmu": pythonfmu.__version__})
+        info.update({"source_digest": source_digest(), "robocosim": robocosim_version(), "pythonfmu": pythonfmu.__version__})
         description, compress_all = model_description(model_class, token), False
     target = directory / f"{identifier}.fmu"
     saved_path = list(sys.path)

@@ -24,6 +24,7 @@ one line what is wrong.
 from __future__ import annotations
 
 import dataclasses
+import html
 import json
 import math
 import re
@@ -170,6 +171,26 @@ def _csv_field(text: str) -> str:
     return text
 
 
+#: The metric a result's one-line summary shows per tracked signal (``repr``).
+HEADLINE_METRIC = "rms_error"
+
+
+def _headline(metrics: pd.DataFrame) -> str:
+    """``rms_error joint 1 0.0123 deg, joint 2 ...``: the headline metric of every signal."""
+    if HEADLINE_METRIC not in metrics.columns or metrics.empty:
+        return "no metrics"
+    units = metrics["unit"] if "unit" in metrics.columns else pd.Series("", index=metrics.index)
+    values = ", ".join(f"{signal} {value:.4g} {units[signal]}".rstrip()
+                       for signal, value in metrics[HEADLINE_METRIC].items())
+    return f"{HEADLINE_METRIC} {values}"
+
+
+def _case_line(result: "Result") -> str:
+    samples = len(result.timeseries)
+    span = (f"t {result.timeseries.index[0]:g}..{result.timeseries.index[-1]:g} s" if samples else "no samples")
+    return f"{result.status}, {span} ({samples} samples, {len(result.timeseries.columns)} signals); {_headline(result.metrics)}"
+
+
 @dataclass
 class Result:
     """One run: ``timeseries`` (DataFrame indexed by ``time``), ``metrics`` (indexed by
@@ -192,6 +213,19 @@ class Result:
     def status(self) -> str:
         """``completed``, ``failed`` or ``interrupted``."""
         return str(self.metadata.get("status", "failed"))
+
+    def __repr__(self) -> str:
+        """A few lines (a notebook shows this, not the whole time series)."""
+        name = "/".join(str(self.metadata[k]) for k in ("scenario", "case") if k in self.metadata) or "unnamed"
+        signals = list(self.timeseries.columns)
+        shown = ", ".join(signals[:6]) + (f", ... ({len(signals)} in all)" if len(signals) > 6 else "")
+        return f"Result {name}: {_case_line(self)}\n  signals: {shown or 'none'}"
+
+    __str__ = __repr__
+
+    def _repr_html_(self) -> str:
+        """The metrics table (Jupyter shows this)."""
+        return f"<p>{html.escape(repr(self).splitlines()[0])}</p>" + self.metrics.to_html()
 
     def save(self, directory: str | Path) -> Path:
         """Write the result files into ``directory`` as they are (no staging).
@@ -320,6 +354,21 @@ class ResultSet:
 
     def __getitem__(self, case: str) -> Result:
         return self.results[case]
+
+    def __repr__(self) -> str:
+        """One line per case (status, span, the headline metric per signal), not the data."""
+        lines = [f"ResultSet {self.scenario}: {len(self.results)} case{'s' if len(self.results) != 1 else ''}, {self.status}"]
+        lines += [f"  {case}: {_case_line(result)}" for case, result in self.results.items()]
+        return "\n".join(lines)
+
+    __str__ = __repr__
+
+    def _repr_html_(self) -> str:
+        """A metrics table per case (Jupyter shows this)."""
+        parts = [f"<p><b>{html.escape(self.scenario)}</b>: {len(self.results)} cases, {html.escape(self.status)}</p>"]
+        for case, result in self.results.items():
+            parts.append(f"<h4>{html.escape(case)} ({html.escape(result.status)})</h4>{result.metrics.to_html()}")
+        return "\n".join(parts)
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.results)

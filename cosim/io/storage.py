@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Iterator
 
 from cosim.core.errors import ResultError
+from cosim.core.files import writable_directory_problem
 
 __all__ = ["ResultWriter", "reading", "check_target", "is_result_dir", "MARKERS"]
 
@@ -67,12 +68,9 @@ def check_target(target: Path) -> None:
             if not ancestor.is_dir():
                 raise ResultError(f"--out {target}: {ancestor} is not a directory")
             break
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise ResultError(f"--out {target}: cannot create {parent}: {error.strerror}") from None
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ResultError(f"--out {target}: {parent} is not writable")
+    problem = writable_directory_problem(parent)
+    if problem:
+        raise ResultError(f"--out {target}: {parent} {problem}")
 
 
 def _flock(path: Path, mode: int, create: bool) -> int | None:

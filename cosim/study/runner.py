@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import contextlib
 import datetime
-import os
 import platform
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from cosim.analysis.metrics import metrics_frame
 from cosim.core.errors import ConfigurationError, RunInterrupted, SimulationError
+from cosim.core.files import writable_directory_problem
 from cosim.engine import interrupts
 from cosim.engine.master import BACKENDS, Observer, Recording, fmi_versions
 from cosim.engine.master import simulate as engine_simulate
@@ -90,15 +90,9 @@ def simulate(system: SystemDescription, backend: str = "fmu", fmu_dir: Path | No
 
 def check_fmu_dir(directory: Path) -> None:
     """A one-line ConfigurationError unless FMUs can be kept (and built) in ``directory``."""
-
-    if directory.exists() and not directory.is_dir():
-        raise ConfigurationError(f"FMU directory {directory} is not a directory")
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise ConfigurationError(f"FMU directory {directory} cannot be created: {error.strerror}") from None
-    if not os.access(directory, os.W_OK | os.X_OK):
-        raise ConfigurationError(f"FMU directory {directory} is not writable")
+    problem = writable_directory_problem(directory)
+    if problem:
+        raise ConfigurationError(f"FMU directory {directory} {problem}")
 
 
 def _result(scenario: Scenario, case: Case, system: SystemDescription, recording: Recording, backend: str,

@@ -54,7 +54,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -66,6 +65,7 @@ from cosim.analysis.claims import AGGREGATES, Claim, ClaimSide, evaluate_claims
 from cosim.analysis.metrics import STEADY_STATE_WINDOW, TrackedSignal
 from cosim.core.catalog import models
 from cosim.core.errors import ConfigurationError, ScenarioError
+from cosim.core.text import option_value
 from cosim.core.units import UnitError, conversion_factor
 from cosim.engine.system import SYSTEM_KEYS, SystemDescription
 from cosim.io import schema
@@ -629,9 +629,4 @@ def parse_assignment(text: str) -> tuple[str, str, Any]:
     instance, dot, parameter = target.strip().partition(".")
     if not eq or not dot or not instance or not parameter.strip():
         raise ConfigurationError(f"--set {text!r}: expected INSTANCE.PARAMETER=VALUE, e.g. ctl.Kp=100")
-    raw = raw.strip()
-    try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw
-    return instance.strip(), parameter.strip(), value
+    return instance.strip(), parameter.strip(), option_value(raw.strip())

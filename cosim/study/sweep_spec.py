@@ -45,6 +45,7 @@ import numpy as np
 
 from cosim.core.catalog import get_model
 from cosim.core.errors import ConfigurationError
+from cosim.core.text import option_value
 from cosim.engine.system import SystemDescription
 
 __all__ = ["GridAxis", "RandomAxis", "PlotSpec", "SweepSpec", "parse_grid", "parse_random", "spec_from_table",
@@ -177,15 +178,21 @@ def _random_axis(target: str, text: str, where: str) -> RandomAxis:
     return RandomAxis(target=target, distribution=name, arguments=(a, b) if name != "integers" else (int(a), int(b)))
 
 
-def parse_grid(text: str) -> GridAxis:
-    """``"plant.fv=0,0.2,0.4"`` (TOML values, or ``linspace(...)`` / ``range(...)``) as a GridAxis."""
-    target, eq, raw = text.partition("=")
-    where = f"--grid {text!r}"
-    if not eq:
-        raise ConfigurationError(f"{where}: expected INSTANCE.PARAMETER=V1,V2,..., e.g. plant.fv=0,0.2,0.4")
+def _axis_option(text: str, option: str, separator: str, expected: str) -> tuple[str, str, str]:
+    """``(target, raw, where)`` of an axis option's ``TARGET<separator>RAW`` (``--grid``,
+    ``--random``); a one-line error naming the option unless the target is INSTANCE.PARAMETER."""
+    target, found, raw = text.partition(separator)
+    where = f"{option} {text!r}"
+    if not found:
+        raise ConfigurationError(f"{where}: expected {expected}")
     target = target.strip()
     check_target_syntax(target, where)
-    raw = raw.strip()
+    return target, raw.strip(), where
+
+
+def parse_grid(text: str) -> GridAxis:
+    """``"plant.fv=0,0.2,0.4"`` (TOML values, or ``linspace(...)`` / ``range(...)``) as a GridAxis."""
+    target, raw, where = _axis_option(text, "--grid", "=", "INSTANCE.PARAMETER=V1,V2,..., e.g. plant.fv=0,0.2,0.4")
     if not raw:
         raise ConfigurationError(f"{where}: the grid is empty")
     if _CALL.match(raw) and not raw.startswith("["):
@@ -193,13 +200,7 @@ def parse_grid(text: str) -> GridAxis:
     try:
         values = tomllib.loads(f"v = [{raw}]")["v"]
     except tomllib.TOMLDecodeError:  # bare words: strings, as --set takes them
-        values = []
-        for part in raw.split(","):
-            part = part.strip()
-            try:
-                values.append(tomllib.loads(f"v = {part}")["v"])
-            except tomllib.TOMLDecodeError:
-                values.append(part)
+        values = [option_value(part.strip()) for part in raw.split(",")]
         if any(v == "" for v in values):
             raise ConfigurationError(f"{where}: an empty value in the grid")
     return GridAxis(target, grid_values(values, where))
@@ -207,13 +208,8 @@ def parse_grid(text: str) -> GridAxis:
 
 def parse_random(text: str) -> RandomAxis:
     """``"plant.m2~uniform(5, 20)"`` as a RandomAxis."""
-    target, tilde, raw = text.partition("~")
-    where = f"--random {text!r}"
-    if not tilde:
-        raise ConfigurationError(f"{where}: expected INSTANCE.PARAMETER~DISTRIBUTION, e.g. plant.m2~uniform(5, 20)")
-    target = target.strip()
-    check_target_syntax(target, where)
-    return _random_axis(target, raw.strip(), where)
+    target, raw, where = _axis_option(text, "--random", "~", "INSTANCE.PARAMETER~DISTRIBUTION, e.g. plant.m2~uniform(5, 20)")
+    return _random_axis(target, raw, where)
 
 
 @dataclass(frozen=True)
