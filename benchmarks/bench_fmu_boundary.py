@@ -38,7 +38,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from revisions import ROOT, unpack_revision
+from revisions import ROOT, cosim_name, unpack_revision
 
 SEED004 = ("seed004_scara", "sim1")
 
@@ -49,7 +49,7 @@ def _replay_inputs(system: Any, steps: int) -> tuple[dict[str, Any], dict[str, l
     """Per component: the rows of values its connected inputs receive, from a native run."""
     import numpy as np
 
-    from cosim.study.runner import simulate
+    simulate = cosim_name("simulate")
 
     recording = simulate(system, backend="native")
     assert recording.completed, recording.error
@@ -92,8 +92,8 @@ def _time_bare_model(model: Any, index: Any, inputs: Any, h: float) -> float:
 
 def _fmu_time(name: str, spec: Any, variables: dict, fmu: Path, inputs: Any, input_names: list[str],
               h: float) -> float:
-    from cosim.engine.components import FmuCache
-    from cosim.engine.fmi2 import Fmi2CoSimulationComponent
+    FmuCache = cosim_name("FmuCache")
+    Fmi2CoSimulationComponent = cosim_name("Fmi2CoSimulationComponent")
 
     cache = FmuCache()
     component = Fmi2CoSimulationComponent(name, variables, fmu, dict(spec.parameters), cache)
@@ -136,11 +136,12 @@ def _worker(fmu_dir: Path, steps: int) -> None:
     """Serve measurement rounds: one JSON line (microseconds per step) per line read from stdin."""
     import numpy as np
 
-    from cosim.core.catalog import get_model
-    from cosim.engine.system import ComponentSpec, component_variables
-    from cosim.fmu.build import ensure_fmus
-    from cosim.io.system_file import system_from_dict
-    from cosim.study.scenario import load_scenario
+    get_model = cosim_name("get_model")
+    ComponentSpec = cosim_name("ComponentSpec")
+    component_variables = cosim_name("component_variables")
+    ensure_fmus = cosim_name("ensure_fmus")
+    system_from_dict = cosim_name("system_from_dict")
+    load_scenario = cosim_name("load_scenario")
 
     scenario, case = SEED004
     loaded = load_scenario(scenario).cases[case]

@@ -26,7 +26,7 @@ Cases (µs per communication step, or per call for the fuzzy engine):
 * ``seed001 bsc`` / ``seed001 fbsc``: step of the continuum robot with backstepping / fuzzy
   backstepping, 1 ms, RK4 (seed001_continuum/bsc, fbsc);
 
-each as ``native`` (``cosim.engine.master.simulate(system, backend="native")``, recording included)
+each as ``native`` (``simulate(system, backend="native")``, recording included)
 and as ``models`` (the same model objects in a bare Gauss-Seidel loop: evaluate, copy the
 connected outputs into the inputs, advance -- no master, no recording). And the Mamdani
 engine on the 13 x 13 table of ``bench_fuzzy.py`` (random labels): one input pair, a batch
@@ -49,7 +49,7 @@ import timeit
 from pathlib import Path
 
 import numpy as np
-from revisions import unpack_revision
+from revisions import cosim_name, unpack_revision
 
 SIMULATION_CASES = {
     # label: (scenario, case, simulated seconds)
@@ -72,8 +72,8 @@ def best_cpu_time(function, count: int, repeats: int = INTERNAL_REPEATS) -> floa
 
 
 def _system(scenario: str, case: str, stop_time: float):
-    from cosim.io.system_file import system_from_dict
-    from cosim.study.scenario import load_scenario
+    system_from_dict = cosim_name("system_from_dict")
+    load_scenario = cosim_name("load_scenario")
 
     loaded = load_scenario(scenario).cases[case]
     data = loaded.data if hasattr(loaded, "data") else loaded.system  # a dict before the loader (f59432c)
@@ -83,7 +83,7 @@ def _system(scenario: str, case: str, stop_time: float):
 
 def bare_loop(system):
     """A function running ``system``'s models in a bare Gauss-Seidel loop (no master)."""
-    from cosim.core.catalog import get_model
+    get_model = cosim_name("get_model")
 
     models = {name: get_model(spec.model).from_scalars(spec.parameters)
               for name, spec in system.components.items()}
@@ -195,7 +195,7 @@ def fmu_step_cost(scenario: str, case: str, stop_time: float, fmu_dir: Path) -> 
     the communication points at a quarter of the run and at its end, taken by an observer
     (best of the internal repeats; the observer's own call, about 0.2 us per step, is in
     both trees' figures), after a first run that builds the FMUs if they are missing or stale."""
-    from cosim.study.runner import simulate
+    simulate = cosim_name("simulate")
 
     system = _system(scenario, case, stop_time)
     best = float("inf")
@@ -209,7 +209,7 @@ def fmu_step_cost(scenario: str, case: str, stop_time: float, fmu_dir: Path) -> 
 
 
 def measure_simulations(fmu: bool = False, cases: list[str] | None = None) -> dict[str, float]:
-    from cosim.study.runner import simulate
+    simulate = cosim_name("simulate")
 
     results = {}
     for label, (scenario, case, stop_time) in SIMULATION_CASES.items():

@@ -3,7 +3,7 @@
 Two implementations of one narrow interface (so a model-exchange component can later sit
 behind it too):
 
-:class:`FmuComponent`
+:class:`~cosim.engine.fmi2.Fmi2CoSimulationComponent`
     An FMI 2.0 co-simulation FMU loaded with fmpy. The per-step calls go straight to the
     FMU's ``fmi2SetReal``/``fmi2GetReal``/``fmi2DoStep`` through ctypes function pointers
     without argument types, called with prebuilt ctypes arguments (value-reference and
