@@ -28,7 +28,7 @@ from _pytest.monkeypatch import MonkeyPatch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-import engines  # noqa: E402
+from helpers import engines  # noqa: E402
 
 from cosim.study.export import export_scenario_ssp  # noqa: E402
 

@@ -61,7 +61,7 @@ def _ecos_command(code: Path, tmp: Path, env: dict[str, str]) -> tuple[list[str]
                     "seed004_scara", "--case", "sim1", "--stop-time", "0.2", "-o", str(ssp)],
                    env=env, check=True, capture_output=True)
     sys.path.insert(0, str(ROOT / "tests"))
-    import engines
+    from helpers import engines
 
     command, ecos_env = engines.ecos_cli_command(ssp, 1e-3, 200)
     return command, {**ecos_env, "PYTHONPATH": os.pathsep.join([str(code), ecos_env["PYTHONPATH"]])}
