@@ -270,7 +270,7 @@ def test_notes_of_claims_and_figures_round_trip_and_are_checked():
 def test_full_reproduce_has_the_verdicts_the_papers_tests_assert(tmp_path_factory, fmu_dir):
     """``robocosim reproduce`` at the papers' lengths: each scenario's saved results pass the
     claim and figure checks of tests/papers/test_papers.py, and the page shows those verdicts."""
-    import test_papers as papers_tests
+    from papers import test_papers as papers_tests
 
     out = tmp_path_factory.mktemp("full") / "results"
     assert main(["reproduce", "--workers", "2", "--out", str(out), "--fmu-dir", str(fmu_dir), "--quiet"]) == 0
