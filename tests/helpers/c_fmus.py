@@ -1,0 +1,220 @@
+"""robocosim's C test FMUs: compiled and packaged in the tests, for FMI 2.0 and 3.0 alike.
+
+Each model is one version-neutral C file in ``tests/engine/fmus/`` (``model.h`` says what it
+defines); ``fmi2_shell.c`` or ``fmi3_shell.c`` (+ ``fmi3_stubs.c``) turn it into an FMI
+model-exchange FMU, compiled against the FMI headers fmpy ships (``fmpy/c-code``) with gcc,
+or ``python -m ziglang cc`` where there is no gcc. The variables are listed here, once, and
+written into either version's modelDescription.xml.
+
+:func:`c_fmu` builds an FMU once per process (cached in a temporary folder removed at exit).
+"""
+from __future__ import annotations
+
+import atexit
+import functools
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+SOURCES = Path(__file__).resolve().parent.parent / "engine" / "fmus"
+
+__all__ = ["MODELS", "Variable", "c_fmu", "compiler"]
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One scalar variable of a test FMU (FMI 2.0 type names; ``fmi3_type`` overrides for 3.0)."""
+
+    name: str
+    vr: int
+    type: str = "Real"
+    causality: str = "local"
+    variability: str = "continuous"
+    start: object = None
+    initial: str | None = None
+    derivative_of: int | None = None  # value reference of the state this is the derivative of
+    fmi3_type: str | None = None
+
+
+def _ball() -> list[Variable]:
+    return [
+        Variable("h", 1, causality="output", initial="calculated"),
+        Variable("der(h)", 2, derivative_of=1),
+        Variable("v", 3, causality="output", initial="calculated"),
+        Variable("der(v)", 4, derivative_of=3),
+        Variable("g", 5, causality="parameter", variability="fixed", start=9.81),
+        Variable("e", 6, causality="parameter", variability="tunable", start=0.7),
+        Variable("v_min", 7, causality="parameter", variability="fixed", start=0.1),
+        Variable("h0", 8, causality="parameter", variability="fixed", start=1.0),
+        Variable("t_impact", 9, causality="output", variability="discrete", initial="exact", start=0.0),
+        Variable("bounces", 10, "Integer", "output", "discrete", initial="exact", start=0, fmi3_type="Int32"),
+        Variable("resting", 11, "Boolean", "output", "discrete", initial="exact", start=False),
+    ]
+
+
+def _stair() -> list[Variable]:
+    return [
+        Variable("x", 1, causality="output", initial="exact", start=0.0),
+        Variable("der(x)", 2, derivative_of=1),
+        Variable("y", 3, causality="output", variability="discrete", initial="exact", start=0.0),
+        Variable("period", 4, causality="parameter", variability="fixed", start=0.25),
+        Variable("steps", 5, "Integer", "output", "discrete", initial="exact", start=0, fmi3_type="Int32"),
+    ]
+
+
+def _two_indicators() -> list[Variable]:
+    return [
+        Variable("p", 1, causality="output", initial="exact", start=0.0),
+        Variable("der(p)", 2, derivative_of=1),
+        Variable("s", 3, causality="output", initial="exact", start=0.0),
+        Variable("der(s)", 4, derivative_of=3),
+        Variable("q", 5, causality="output", initial="exact", start=0.0),
+        Variable("der(q)", 6, derivative_of=5),
+        Variable("a", 7, causality="parameter", variability="fixed", start=0.5),
+        Variable("b", 8, causality="parameter", variability="fixed", start=1.7),
+        Variable("t_rise", 9, causality="output", variability="discrete", initial="exact", start=-1.0),
+        Variable("t_fall", 10, causality="output", variability="discrete", initial="exact", start=-1.0),
+        Variable("rate", 11, causality="output", variability="discrete", initial="exact", start=0.0),
+        Variable("events", 12, "Integer", "output", "discrete", initial="exact", start=0, fmi3_type="Int32"),
+        Variable("z1", 13),
+        Variable("z2", 14),
+    ]
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A test model: its C file, variables and event indicators (value references of the
+    variables that hold them, FMI 3.0 lists them)."""
+
+    source: str
+    variables: tuple[Variable, ...]
+    indicators: tuple[int, ...] = ()
+
+
+MODELS: dict[str, ModelSpec] = {
+    "bouncing_ball": ModelSpec("bouncing_ball.c", tuple(_ball()), indicators=(1,)),
+    "stair": ModelSpec("stair.c", tuple(_stair())),
+    "two_indicators": ModelSpec("two_indicators.c", tuple(_two_indicators()), indicators=(13, 14)),
+}
+
+
+def _start_text(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def _fmi2_description(name: str, spec: ModelSpec) -> str:
+    index = {v.vr: k + 1 for k, v in enumerate(spec.variables)}
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f'<fmiModelDescription fmiVersion="2.0" modelName="{name}" guid="{{robocosim-test-{name}}}" '
+        f'generationTool="robocosim tests (C)" numberOfEventIndicators="{len(spec.indicators)}">',
+        f'  <ModelExchange modelIdentifier="{name}"/>',
+        "  <ModelVariables>",
+    ]
+    for v in spec.variables:
+        attributes = f'name={quoteattr(v.name)} valueReference="{v.vr}" causality="{v.causality}" variability="{v.variability}"'
+        if v.initial:
+            attributes += f' initial="{v.initial}"'
+        element = f"<{v.type}"
+        if v.start is not None:
+            element += f' start="{_start_text(v.start)}"'
+        if v.derivative_of is not None:
+            element += f' derivative="{index[v.derivative_of]}"'
+        lines.append(f"    <ScalarVariable {attributes}>{element}/></ScalarVariable>")
+    lines.append("  </ModelVariables>")
+    lines.append("  <ModelStructure>")
+    outputs = [v for v in spec.variables if v.causality == "output"]
+    if outputs:
+        lines.append("    <Outputs>")
+        lines += [f'      <Unknown index="{index[v.vr]}" dependencies=""/>' for v in outputs]
+        lines.append("    </Outputs>")
+    derivatives = [v for v in spec.variables if v.derivative_of is not None]
+    if derivatives:
+        lines.append("    <Derivatives>")
+        lines += [f'      <Unknown index="{index[v.vr]}"/>' for v in derivatives]
+        lines.append("    </Derivatives>")
+    lines += ["  </ModelStructure>", "</fmiModelDescription>", ""]
+    return "\n".join(lines)
+
+
+def _fmi3_description(name: str, spec: ModelSpec) -> str:
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f'<fmiModelDescription fmiVersion="3.0" modelName="{name}" instantiationToken="{{robocosim-test-{name}}}" '
+        'generationTool="robocosim tests (C)">',
+        f'  <ModelExchange modelIdentifier="{name}" needsCompletedIntegratorStep="true"/>',
+        "  <ModelVariables>",
+        '    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>',
+    ]
+    for v in spec.variables:
+        kind = v.fmi3_type or {"Real": "Float64"}.get(v.type, v.type)
+        attributes = f'name={quoteattr(v.name)} valueReference="{v.vr}" causality="{v.causality}" variability="{v.variability}"'
+        if v.initial:
+            attributes += f' initial="{v.initial}"'
+        if v.start is not None:
+            attributes += f' start="{_start_text(v.start)}"'
+        if v.derivative_of is not None:
+            attributes += f' derivative="{v.derivative_of}"'
+        lines.append(f"    <{kind} {attributes}/>")
+    lines.append("  </ModelVariables>")
+    lines.append("  <ModelStructure>")
+    lines += [f'    <Output valueReference="{v.vr}" dependencies=""/>' for v in spec.variables if v.causality == "output"]
+    lines += [f'    <ContinuousStateDerivative valueReference="{v.vr}"/>' for v in spec.variables
+              if v.derivative_of is not None]
+    lines += [f'    <EventIndicator valueReference="{vr}"/>' for vr in spec.indicators]
+    lines += ["  </ModelStructure>", "</fmiModelDescription>", ""]
+    return "\n".join(lines)
+
+
+def compiler() -> list[str]:
+    """The C compiler command: gcc if present, else Zig's ``cc`` from PyPI."""
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    return [gcc] if gcc else [sys.executable, "-m", "ziglang", "cc"]
+
+
+def _headers() -> Path:
+    import fmpy
+
+    return Path(fmpy.__file__).resolve().parent / "c-code"
+
+
+@functools.cache
+def _build_dir() -> Path:
+    directory = Path(tempfile.mkdtemp(prefix="robocosim-c-fmus-"))
+    atexit.register(shutil.rmtree, directory, True)
+    return directory
+
+
+@functools.cache
+def c_fmu(name: str, fmi_version: int = 2) -> Path:
+    """The ``.fmu`` of test model ``name`` (a key of :data:`MODELS`) for FMI ``fmi_version``
+    (2 or 3), compiled and packaged on first use in this process."""
+    spec = MODELS[name]
+    if fmi_version not in (2, 3):
+        raise ValueError(f"fmi_version must be 2 or 3, got {fmi_version!r}")
+    root = _build_dir() / f"{name}-fmi{fmi_version}"
+    platform = "linux64" if fmi_version == 2 else "x86_64-linux"
+    binaries = root / "binaries" / platform
+    binaries.mkdir(parents=True)
+    sources = [SOURCES / f"fmi{fmi_version}_shell.c", SOURCES / spec.source]
+    if fmi_version == 3:
+        sources.append(SOURCES / "fmi3_stubs.c")
+    command = [*compiler(), "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Werror", "-Wno-unused-parameter",
+               f"-I{_headers()}", f"-I{SOURCES}", *map(str, sources), "-o", str(binaries / f"{name}.so"), "-lm"]
+    completed = subprocess.run(command, capture_output=True, text=True)
+    if completed.returncode != 0:
+        raise RuntimeError(f"compiling {name} (FMI {fmi_version}.0) failed:\n{completed.stderr}")
+    description = _fmi2_description(name, spec) if fmi_version == 2 else _fmi3_description(name, spec)
+    (root / "modelDescription.xml").write_text(description)
+    path = _build_dir() / f"{name}-fmi{fmi_version}.fmu"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.write(root / "modelDescription.xml", "modelDescription.xml")
+        archive.write(binaries / f"{name}.so", f"binaries/{platform}/{name}.so")
+    return path
