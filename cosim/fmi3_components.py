@@ -30,8 +30,14 @@ integrator step if the FMU needs it. Events: a step event (from
 ``fmi3UpdateDiscreteStates``, the interval is split there) is handled in Event Mode
 (``fmi3EnterEventMode``, ``fmi3UpdateDiscreteStates`` until converged, states and
 nominals re-read if the FMU says they changed, CVODE restarted); discrete inputs are set in
-Event Mode. State events (event indicators) and clocks are refused: the master does not
-locate zero crossings.
+Event Mode. State events: the event indicators are read after every integrator step; a
+domain change (``z > 0`` <-> ``z <= 0``) is located inside the step -- by RK4 re-integrated
+from the step's start (:func:`cosim.engine.events.locate_crossing`, to 1e-12 s), by CVODE's
+own root finding -- the step is cut at the first point past the crossing, the event handled
+there as above, the indicators re-read as the new reference, and the integration resumed
+(a chain of events that does not settle is an error: :class:`cosim.engine.events.EventStorm`).
+The FMI 2.0 model-exchange component (:mod:`cosim.engine.fmi2_me`) is a subclass that
+replaces only the FMI calls. Clocks are refused.
 
 The per-step calls skip what the FMU already has: with RK4 the first stage's state and
 time are the previous step's end, and the second and third stages share a time, so an RK4
@@ -51,6 +57,7 @@ import numpy as np
 from plant_models.integrators import rk4_step
 
 from cosim.components import BufferedOutputs, Component, FmuCache
+from cosim.engine.events import EventStorm, crossed, locate_crossing
 from cosim.errors import ConfigurationError, SimulationError
 from cosim.fmu_slave import VariableSpec
 
@@ -262,13 +269,9 @@ def read_fmu(path: Path) -> FmuInfo:
 
 def check_model_exchange(info: FmuInfo, label: str) -> None:
     """One-line ConfigurationError unless the master can integrate the FMU ``info`` describes:
-    it must offer ModelExchange and have no event indicators (state events) and no clocks."""
+    it must offer ModelExchange and have no clocks (event indicators are fine)."""
     if "me" not in info.interfaces:
         raise ConfigurationError(f"{label} has no ModelExchange interface")
-    if info.event_indicators:
-        raise ConfigurationError(
-            f"{label} has {info.event_indicators} event indicator(s): state events "
-            "are not supported by the master's model-exchange integration")
     if info.clocks:
         raise ConfigurationError(f"{label} declares clocks ({', '.join(info.clocks)}): clocks are not supported")
 
@@ -497,7 +500,8 @@ class Fmi3CoSimulationComponent(_Fmi3Component):
 
 
 class _NoInput:
-    """The ``input`` fmpy's CVodeSolver applies in its root function (never called: no roots)."""
+    """The ``input`` fmpy's CVodeSolver applies in its root function: the master holds the
+    inputs over the interval, so there is nothing to apply."""
 
     def apply(self, time: float, **kwargs: Any) -> None:
         pass
@@ -522,6 +526,8 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
     """
 
     interface = "me"
+    _api = "fmi3"  # prefix of the FMI calls named in messages
+    _derivatives_name = "fmi3GetContinuousStateDerivatives"
 
     def __init__(self, name: str, variables: dict[str, VariableSpec], path: Path,
                  parameters: dict[str, Any], cache: FmuCache, feedthrough: bool | None = None,
@@ -557,6 +563,9 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         self._set_time_call = dll.fmi3SetTime
         self._set_states_call = dll.fmi3SetContinuousStates
         self._get_derivatives_call = dll.fmi3GetContinuousStateDerivatives
+        self._get_states_call = dll.fmi3GetContinuousStates
+        self._get_nominals_call = dll.fmi3GetNominalsOfContinuousStates
+        self._get_indicators_call = dll.fmi3GetEventIndicators
         self._completed_step_call = dll.fmi3CompletedIntegratorStep
         self._needs_completed_step = bool(description.modelExchange.needsCompletedIntegratorStep)
         self._enter_event, self._terminate = fmi3Boolean(), fmi3Boolean()
@@ -566,20 +575,35 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         if reported != nx:
             raise SimulationError(f"{self.name}: the FMU reports {reported} continuous states, "
                                   f"its modelDescription.xml {nx}")
-        self._nx = nx
-        self._x_buf = (fmi3Float64 * max(nx, 1))()
-        self._x_view = np.ctypeslib.as_array(self._x_buf)[:nx]
-        self._dx_buf = (fmi3Float64 * max(nx, 1))()
-        self._dx_view = np.ctypeslib.as_array(self._dx_buf)[:nx]
-        self._nominal_buf = (fmi3Float64 * max(nx, 1))()
-        self._time = start_time
         self._fmu_time = math.nan
         self._set_time(start_time)  # pythonfmu3 FMUs do not learn the start time otherwise
+        self._begin_integration(description, start_time)
+
+    def _begin_integration(self, description: Any, start_time: float) -> None:
+        """What follows initialisation in both FMI versions, the FMU in Event Mode at
+        ``start_time``: buffers, the event iteration, Continuous-Time Mode, states, nominals,
+        event indicators, inputs and outputs, CVODE."""
+        fmu = self._fmu
+        nx = description.numberOfContinuousStates
+        self._nx = nx
+        self._nz = description.numberOfEventIndicators
+        self._z_buf = (ctypes.c_double * max(self._nz, 1))()
+        self._z_view = np.ctypeslib.as_array(self._z_buf)[: self._nz]
+        self._storm = EventStorm(self.name)
+        self.events = {"time": 0, "state": 0, "step": 0, "input": 0}
+        self.event_times: list[float] = []
+        self._x_buf = (ctypes.c_double * max(nx, 1))()
+        self._x_view = np.ctypeslib.as_array(self._x_buf)[:nx]
+        self._dx_buf = (ctypes.c_double * max(nx, 1))()
+        self._dx_view = np.ctypeslib.as_array(self._dx_buf)[:nx]
+        self._nominal_buf = (ctypes.c_double * max(nx, 1))()
+        self._time = start_time
         self._next_event = math.inf
         self._update_discrete_states(start_time)
-        self._guard("fmi3EnterContinuousTimeMode", fmu.enterContinuousTimeMode)
+        self._guard(f"{self._api}EnterContinuousTimeMode", fmu.enterContinuousTimeMode)
         self._read_states()
         self._read_nominals()
+        self._z = self._indicators()
         self._prepare_transfer()
         self._discrete_inputs = any(self.variables[n].variability == "discrete" for n in self.input_names)
         self._held = np.full(self._n_in, np.nan)  # inputs of the last (re)start of CVODE
@@ -588,16 +612,16 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
 
     def _read_states(self) -> None:
         if self._nx:
-            self._check(self._fmu.dll.fmi3GetContinuousStates(self._instance, self._x_buf, self._nx),
-                        "fmi3GetContinuousStates")
+            self._check(self._get_states_call(self._instance, self._x_buf, self._nx),
+                        f"{self._api}GetContinuousStates")
         self._x = self._x_view.copy()
         self._fmu_x = self._x  # the state vector the FMU holds
         self._restart = True
 
     def _read_nominals(self) -> None:
         if self._nx:
-            self._check(self._fmu.dll.fmi3GetNominalsOfContinuousStates(self._instance, self._nominal_buf, self._nx),
-                        "fmi3GetNominalsOfContinuousStates")
+            self._check(self._get_nominals_call(self._instance, self._nominal_buf, self._nx),
+                        f"{self._api}GetNominalsOfContinuousStates")
         self._nominals = np.ctypeslib.as_array(self._nominal_buf)[: self._nx].copy()
         if self._cvode is not None:
             self._set_tolerances()
@@ -608,7 +632,7 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         if t != self._fmu_time:
             status = self._set_time_call(self._instance, t)
             if status > 1:
-                self._check(status, "fmi3SetTime", t)
+                self._check(status, f"{self._api}SetTime", t)
             self._fmu_time = t
 
     def _set_states(self, x: Sequence[float]) -> None:
@@ -616,7 +640,7 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
             self._x_buf[: self._nx] = x  # a list (RK4's stages) or an array, into the ctypes buffer
             status = self._set_states_call(self._instance, self._x_buf, self._nx)
             if status > 1:
-                self._check(status, "fmi3SetContinuousStates", self._fmu_time)
+                self._check(status, f"{self._api}SetContinuousStates", self._fmu_time)
             self._fmu_x = x
 
     def _derivatives(self, t: float, x: Sequence[float]) -> list[float]:
@@ -628,7 +652,7 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         self.derivative_calls += 1
         status = self._get_derivatives_call(self._instance, self._dx_buf, self._nx)
         if status > 1:
-            self._check(status, "fmi3GetContinuousStateDerivatives", t)
+            self._check(status, self._derivatives_name, t)
         return self._dx_view.tolist()
 
     def _completed_integrator_step(self, t: float) -> None:
@@ -636,45 +660,68 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
             return
         status = self._completed_step_call(self._instance, True, *self._completed_flags)
         if status > 1:
-            self._check(status, "fmi3CompletedIntegratorStep", t)
+            self._check(status, f"{self._api}CompletedIntegratorStep", t)
         if self._terminate.value:
-            raise self._failed("fmi3CompletedIntegratorStep", "the FMU requested termination", t)
+            raise self._failed(f"{self._api}CompletedIntegratorStep", "the FMU requested termination", t)
         if self._enter_event.value:
-            self._event(t)
+            self._event(t, kind="step")
 
     # -- events ---------------------------------------------------------------------------------
+
+    _update_name = "fmi3UpdateDiscreteStates"
+
+    def _discrete_update(self) -> tuple[bool, bool, bool, bool, bool, float]:
+        """One call of the event iteration: (update needed, terminate, nominals changed,
+        states changed, next event time defined, next event time)."""
+        return self._guard(self._update_name, self._fmu.updateDiscreteStates)
 
     def _update_discrete_states(self, t: float) -> None:
         """Event iteration in Event Mode at ``t`` (the FMU must be in Event Mode)."""
         for _ in range(MAX_EVENT_ITERATIONS):
-            (need_update, terminate, nominals_changed, values_changed,
-             next_defined, next_time) = self._guard("fmi3UpdateDiscreteStates", self._fmu.updateDiscreteStates)
+            need_update, terminate, nominals_changed, values_changed, next_defined, next_time = self._discrete_update()
             if terminate:
-                raise self._failed("fmi3UpdateDiscreteStates", "the FMU requested termination", t)
+                raise self._failed(self._update_name, "the FMU requested termination", t)
             if not need_update:
                 break
         else:
             raise SimulationError(f"{self.name}: event iteration at t = {t:g} s did not converge "
-                                  f"in {MAX_EVENT_ITERATIONS} fmi3UpdateDiscreteStates calls")
+                                  f"in {MAX_EVENT_ITERATIONS} {self._update_name} calls")
         self._next_event = next_time if next_defined else math.inf
         if next_defined and next_time <= t:
             raise SimulationError(f"{self.name}: next time event {next_time:g} s is not after t = {t:g} s")
         self._pending = (nominals_changed, values_changed)
 
-    def _event(self, t: float, apply_inputs: bool = False) -> None:
-        """Handle an event at ``t``: Event Mode, event iteration, back to Continuous-Time Mode."""
+    def _event(self, t: float, apply_inputs: bool = False, kind: str = "time") -> None:
+        """Handle an event at ``t``: Event Mode, event iteration, back to Continuous-Time Mode.
+        ``kind`` (``"time"``, ``"state"``, ``"step"``, ``"input"``) is what is counted."""
         fmu = self._fmu
-        self._guard("fmi3EnterEventMode", fmu.enterEventMode)
+        self.events[kind] += 1
+        self._guard(f"{self._api}EnterEventMode", fmu.enterEventMode)
         if apply_inputs:
             self._send_inputs()
         self._update_discrete_states(t)
-        self._guard("fmi3EnterContinuousTimeMode", fmu.enterContinuousTimeMode)
+        self._guard(f"{self._api}EnterContinuousTimeMode", fmu.enterContinuousTimeMode)
         nominals_changed, values_changed = self._pending
         if values_changed:
             self._read_states()
         if nominals_changed:
             self._read_nominals()
+        self._z = self._indicators()  # the new reference of the indicators' domains
         self._restart = True
+
+    def _state_event(self, t: float) -> None:
+        """A state event located at ``t`` (the FMU at ``t``, past the crossing)."""
+        self.event_times.append(t)
+        self._storm.note(t)
+        self._event(t, kind="state")
+
+    def _indicators(self) -> np.ndarray:
+        """The event indicators at the FMU's current time and states (a copy)."""
+        if self._nz:
+            status = self._get_indicators_call(self._instance, self._z_buf, self._nz)
+            if status > 1:
+                self._check(status, f"{self._api}GetEventIndicators", self._fmu_time)
+        return self._z_view.copy()
 
     # -- the seam -------------------------------------------------------------------------------
 
@@ -688,7 +735,7 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
             return
         self._in_view[:] = values
         if self._discrete_inputs:
-            self._event(self._time, apply_inputs=True)  # discrete inputs change only in Event Mode
+            self._event(self._time, apply_inputs=True, kind="input")  # discrete inputs change only in Event Mode
         else:
             self._send_inputs()
 
@@ -715,16 +762,47 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         if self.solver.solver == "rk4":
             n = self.substeps if length == h else max(1, math.ceil(self.substeps * length / h - 1e-9))
             dt = length / n
-            x = self._x
+            start = t
             for k in range(n):
-                tk = t + k * dt
-                x = rk4_step(self._derivatives, tk, x, dt)
-                self._set_states(x)
-                self._completed_integrator_step(tk + dt)
-            self._x = x
+                end = t + (k + 1) * dt
+                while True:  # one RK4 step, or several where state events cut it
+                    x = self._x
+                    x_end = rk4_step(self._derivatives, start, x, end - start)
+                    self._set_states(x_end)
+                    if self._nz:
+                        z_end = self._indicators()
+                        if crossed(self._z, z_end):
+                            start = self._rk4_state_event(start, x, end, x_end, z_end)
+                            if start < end:
+                                continue
+                            break
+                        self._z = z_end
+                    self._x = x_end
+                    self._completed_integrator_step(end)
+                    start = end
+                    break
         else:
             self._cvode_step(t, t + length)
-            self._completed_integrator_step(t + length)
+
+    def _rk4_state_event(self, start: float, x: Sequence[float], end: float, x_end: Sequence[float],
+                         z_end: np.ndarray) -> float:
+        """Locate a crossing inside the RK4 step ``start -> end`` from ``x`` (re-integrated
+        from ``start`` for each trial time), finish the shortened step at the first point
+        past it, handle the event there and return its time."""
+        def indicators_at(time: float) -> np.ndarray:
+            self._set_states(rk4_step(self._derivatives, start, x, time - start))
+            self._set_time(time)
+            return self._indicators()
+
+        crossing = locate_crossing(indicators_at, start, end, self._z, z_end)
+        if crossing.time < end:
+            x_end = rk4_step(self._derivatives, start, x, crossing.time - start)
+        self._set_states(x_end)
+        self._set_time(crossing.time)
+        self._x = x_end
+        self._completed_integrator_step(crossing.time)  # the accepted, shortened step
+        self._state_event(crossing.time)
+        return crossing.time
 
     # -- CVODE ----------------------------------------------------------------------------------
 
@@ -761,11 +839,13 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
             ctypes.memmove(pointer, self._nominals.ctypes.data, 8 * n)
 
         def get_z(pointer: Any, n: int) -> None:
-            pass
+            status = self._get_indicators_call(instance, pointer, n)
+            if status > 1:
+                self._callback_status = status
 
         self._callback_status = 0
         max_step = self.solver.max_step if self.solver.max_step is not None else math.inf
-        self._cvode = CVodeSolver(nx=nx, nz=0, get_x=get_x, set_x=set_x, get_dx=get_dx, get_z=get_z,
+        self._cvode = CVodeSolver(nx=nx, nz=self._nz, get_x=get_x, set_x=set_x, get_dx=get_dx, get_z=get_z,
                                   get_nominals=get_nominals, set_time=set_time, input=_NoInput(),
                                   startTime=start_time, maxStep=max_step,
                                   relativeTolerance=self.solver.rtol, maxNumSteps=100_000)
@@ -785,30 +865,41 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
             raise SimulationError(f"{self.name}: CVODE rejected the tolerances")
 
     def _cvode_step(self, t: float, end: float) -> None:
-        from fmpy.sundials.cvode import CV_NORMAL, CVode, CVodeReInit
+        """CVODE from ``t`` to ``end``; at each root it returns (the first point past a
+        crossing), the step is accepted there, the state event handled and CVODE restarted."""
+        from fmpy.sundials.cvode import CV_NORMAL, CV_ROOT_RETURN, CVode, CVodeReInit
 
         solver = self._cvode
-        if self._restart or not np.array_equal(self._held, self._in_view):
-            # the held inputs jump at t: restart the BDF history there
-            self._cvode_x[:] = self._x
-            if CVodeReInit(solver.cvode_mem, t, solver.x) != 0:
-                raise SimulationError(f"{self.name}: CVODE could not restart at t = {t:g} s")
-            self._held[:] = self._in_view
-            self._restart = False
-        self._set_stop_time(solver.cvode_mem, end)
-        self._callback_status = 0
-        flag = CVode(solver.cvode_mem, end, solver.x, ctypes.byref(self._cvode_time), CV_NORMAL)
-        if self._callback_status > 1:
-            self._check(self._callback_status, "a model-exchange call during CVODE's step", t)
-        if flag < 0:
-            info = solver.error_info
-            detail = info[3] if info else f"flag {flag}"
-            raise SimulationError(f"{self.name}: CVODE failed between t = {t:g} s and {end:g} s: {detail}"
-                                  + (f" ({self.last_error()})" if self.last_error() else ""))
-        self._x = self._cvode_x.copy()
-        self._set_time(end)
-        self._fmu_x = None
-        self._set_states(self._x)
+        while True:
+            if self._restart or not np.array_equal(self._held, self._in_view):
+                # the held inputs jump at t (or an event changed the FMU): restart the BDF history
+                self._cvode_x[:] = self._x
+                if CVodeReInit(solver.cvode_mem, t, solver.x) != 0:
+                    raise SimulationError(f"{self.name}: CVODE could not restart at t = {t:g} s")
+                self._held[:] = self._in_view
+                self._restart = False
+            self._set_stop_time(solver.cvode_mem, end)
+            self._callback_status = 0
+            flag = CVode(solver.cvode_mem, end, solver.x, ctypes.byref(self._cvode_time), CV_NORMAL)
+            if self._callback_status > 1:
+                self._check(self._callback_status, "a model-exchange call during CVODE's step", t)
+            if flag < 0:
+                info = solver.error_info
+                detail = info[3] if info else f"flag {flag}"
+                raise SimulationError(f"{self.name}: CVODE failed between t = {t:g} s and {end:g} s: {detail}"
+                                      + (f" ({self.last_error()})" if self.last_error() else ""))
+            reached = self._cvode_time.value if flag == CV_ROOT_RETURN else end
+            self._x = self._cvode_x.copy()
+            self._set_time(reached)
+            self._fmu_x = None
+            self._set_states(self._x)
+            self._completed_integrator_step(reached)
+            if flag != CV_ROOT_RETURN:
+                return
+            self._state_event(reached)
+            if reached >= end:
+                return
+            t = reached
 
 
 # -- glue for the master -------------------------------------------------------------------------
