@@ -149,6 +149,11 @@ def _warn(results: object) -> None:
     warnings = dict.fromkeys(w for r in results.results.values() for w in r.metadata.get("warnings", []))
     for warning in warnings:
         print(f"robocosim: warning: {warning}", file=sys.stderr)
+    for case, result in results.results.items():  # the events of model-exchange components
+        for name, counts in (result.metadata.get("events") or {}).items():
+            if any(counts.values()):
+                told = ", ".join(f"{n} {kind}" for kind, n in counts.items() if n)
+                print(f"events: {case}: {name}: {told}")
 
 
 def _sweep(args: argparse.Namespace) -> int:

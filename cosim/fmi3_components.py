@@ -855,6 +855,18 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         self._set_stop_time.restype = ctypes.c_int
         self._cvode_time = sunrealtype(0.0)
         self._set_tolerances()
+        if self._nz:  # CVODE's dense output, to step past a root where an indicator is exactly 0
+            from fmpy.sundials.nvector_serial import N_VNew_Serial, NV_DATA_S
+            from fmpy.sundials.sundials_nvector import N_Vector
+
+            self._get_dky = sundials_cvode.CVodeGetDky
+            self._get_dky.argtypes = [ctypes.c_void_p, sunrealtype, ctypes.c_int, N_Vector]
+            self._get_dky.restype = ctypes.c_int
+            self._get_current_time = sundials_cvode.CVodeGetCurrentTime
+            self._get_current_time.argtypes = [ctypes.c_void_p, ctypes.POINTER(sunrealtype)]
+            self._get_current_time.restype = ctypes.c_int
+            self._dky = N_VNew_Serial(nx, self._cvode.sunctx)
+            self._dky_view = np.ctypeslib.as_array(NV_DATA_S(self._dky), (nx,))
 
     def _set_tolerances(self) -> None:
         from fmpy.sundials.cvode import CVodeSVtolerances
@@ -893,13 +905,54 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
             self._set_time(reached)
             self._fmu_x = None
             self._set_states(self._x)
-            self._completed_integrator_step(reached)
-            if flag != CV_ROOT_RETURN:
+            event_time = None
+            if self._nz:
+                z = self._indicators()
+                if crossed(self._z, z):
+                    event_time = reached
+                elif flag == CV_ROOT_RETURN:  # CVODE stops where z = 0; FMI's domain changes just past
+                    event_time = self._past_cvode_root(reached, z)
+                else:
+                    self._z = z
+            if event_time is None:
+                if flag == CV_ROOT_RETURN:  # z touched 0 and turned back: no event, CVODE goes on
+                    t = reached
+                    continue
+                self._completed_integrator_step(end)
                 return
-            self._state_event(reached)
-            if reached >= end:
+            self._completed_integrator_step(event_time)
+            self._state_event(event_time)
+            if event_time >= end:
                 return
-            t = reached
+            t = event_time
+
+    def _past_cvode_root(self, root: float, z_root: np.ndarray) -> float | None:
+        """The first point past CVODE's root ``root`` where an indicator has changed domain
+        (located to 1e-12 s on CVODE's dense output over its last step), with the FMU and
+        ``_x`` set there; None, the FMU left at ``root``, if none changes in that step."""
+        from fmpy.sundials.sundials_types import sunrealtype
+
+        mem = self._cvode.cvode_mem
+        current = sunrealtype(0.0)
+        self._get_current_time(mem, ctypes.byref(current))
+
+        def indicators_at(time: float) -> np.ndarray:
+            if self._get_dky(mem, time, 0, self._dky) != 0:
+                raise SimulationError(f"{self.name}: CVODE cannot interpolate at t = {time:.12g} s")
+            self._set_time(time)
+            self._set_states(self._dky_view.copy())
+            return self._indicators()
+
+        end = current.value
+        z_end = indicators_at(end) if end > root else z_root
+        if not crossed(self._z, z_end):
+            self._set_time(root)
+            self._set_states(self._x)
+            return None
+        crossing = locate_crossing(indicators_at, root, end, z_root, z_end)
+        indicators_at(crossing.time)
+        self._x = self._fmu_x
+        return crossing.time
 
 
 # -- glue for the master -------------------------------------------------------------------------
@@ -907,13 +960,19 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
 def fmi3_component(name: str, variables: dict[str, VariableSpec], path: Path, parameters: dict[str, Any],
                    cache: FmuCache, interface: str = "cs", solver: SolverSettings | None = None,
                    feedthrough: bool | None = None) -> Component:
-    """The component for one FMI 3.0 FMU and interface (``"cs"`` or ``"me"``).
+    """The component for one FMI 3.0 FMU and interface (``"cs"`` or ``"me"``); an FMI 2.0
+    FMU as model exchange too (:class:`cosim.engine.fmi2_me.Fmi2ModelExchangeComponent`).
 
     Refuses, with a one-line ConfigurationError, an unknown interface or one the FMU does
     not offer (``interfaces_of(path)``).
     """
-    check_interface(interface, interfaces_of(path), f"{name} ({Path(path).name})")
+    info = read_fmu(path)
+    check_interface(interface, info.interfaces, f"{name} ({Path(path).name})")
     if interface == "me":
+        if info.fmi_version == "2.0":
+            from cosim.engine.fmi2_me import Fmi2ModelExchangeComponent
+
+            return Fmi2ModelExchangeComponent(name, variables, path, parameters, cache, feedthrough, solver)
         return Fmi3ModelExchangeComponent(name, variables, path, parameters, cache, feedthrough, solver)
     return Fmi3CoSimulationComponent(name, variables, path, parameters, cache, feedthrough)
 
@@ -935,7 +994,7 @@ def make_fmi3_components(system: Any, fmu_dir: Path | None, cache: FmuCache,
     catalogue model runs as its FMI 3.0 FMU (built into ``fmu_dir`` when missing or stale)
     -- with ``fmi2_cs``, those with interface ``"cs"`` run as their FMI 2.0 FMUs instead
     (``cosim.components.FmuComponent``, the default path). An external FMU runs as what it
-    is (FMI 2.0: co-simulation only). Returns ``(components, kinds)`` as
+    is (FMI 2.0 or 3.0, co-simulation or model exchange). Returns ``(components, kinds)`` as
     ``cosim.master.FixedStepAlgorithm`` takes them.
     """
     from cosim.catalog import get_model
@@ -969,8 +1028,8 @@ def make_fmi3_components(system: Any, fmu_dir: Path | None, cache: FmuCache,
                                                  interface, solver, feedthrough=bool(model_class.feedthrough)))
             continue
         info = read_fmu(spec.fmu)
-        if info.fmi_version == "2.0":
-            check_interface(interface, ("cs",), f"{name} ({Path(spec.fmu).name}, FMI 2.0)")
+        if info.fmi_version == "2.0" and interface == "cs":
+            check_interface(interface, info.interfaces, f"{name} ({Path(spec.fmu).name}, FMI 2.0)")
             components.append(FmuComponent(name, info.variables, spec.fmu, spec.parameters, cache,
                                            feedthrough=info.feedthrough))
         else:

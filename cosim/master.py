@@ -82,6 +82,9 @@ class Recording:
     warnings : list of str
         What the user should know about how the run was done (a loop broken at a
         component of unknown feedthrough, say).
+    events : dict
+        Events each model-exchange component handled, by kind:
+        ``{"ball": {"time": 0, "state": 11, "step": 0, "input": 0}}``.
     """
 
     time: np.ndarray
@@ -93,6 +96,7 @@ class Recording:
     error: str | None = None
     status: str = "completed"
     warnings: list[str] = field(default_factory=list)
+    events: dict[str, dict[str, int]] = field(default_factory=dict)
 
     @property
     def completed(self) -> bool:
@@ -361,7 +365,7 @@ def _make_components(system: SystemDescription, backend: str, fmu_dir: Path | No
             if backend == "native":
                 raise ConfigurationError(
                     f"{name} is an external FMU ({spec.fmu}); the native backend runs catalogue models only")
-            if read_fmu(spec.fmu).fmi_version == "2.0":
+            if read_fmu(spec.fmu).fmi_version == "2.0" and spec.interface != "me":
                 component = FmuComponent(name, variables, spec.fmu, parameters, cache)
             else:
                 component = fmi3_component(name, variables, spec.fmu, parameters, cache, spec.interface, solver,
@@ -474,6 +478,7 @@ def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, pro
             error += _start_value_hint(algorithm, where)
     finally:
         stack.close()
+        events = {c.name: dict(c.events) for c in components if isinstance(getattr(c, "events", None), dict)}
         for c in components:
             try:
                 c.close()
@@ -494,7 +499,7 @@ def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, pro
     return Recording(time=recorder.time[:count].copy(), columns=algorithm.columns,
                      values=recorder.values[:count].copy(), units=units, text_outputs=texts,
                      wall_time=time.perf_counter() - started, error=error, status=status,
-                     warnings=warnings)
+                     warnings=warnings, events=events)
 
 
 def _start_value_hint(algorithm: FixedStepAlgorithm | None, name: str) -> str:

@@ -72,7 +72,7 @@ def _read_json(path: Path) -> dict[str, Any]:
 _FIELDS = {"rows": int, "metric_rows": int, "status": str, "error": str, "wall_time_s": (int, float),
            "recorded_until": (int, float), "step": (int, float), "start_time": (int, float),
            "stop_time": (int, float), "backend": str, "case": str, "scenario": str, "title": str,
-           "text_outputs": dict, "units": dict, "warnings": list, "components": dict}
+           "text_outputs": dict, "units": dict, "warnings": list, "components": dict, "events": dict}
 
 
 def _check_fields(path: Path, metadata: dict[str, Any]) -> None:

@@ -302,9 +302,6 @@ def _check_component(spec: ComponentSpec, where: str, problems: list[str]) -> No
             check_interface(spec.interface, info.interfaces, f"{spec.name} ({Path(spec.fmu).name})")
             if spec.interface == "me":
                 check_model_exchange(info, f"{spec.name} ({Path(spec.fmu).name})")
-                if info.fmi_version == "2.0":
-                    raise ConfigurationError(f"{spec.name} ({Path(spec.fmu).name}): the master integrates "
-                                             "FMI 3.0 model-exchange FMUs only; this one is FMI 2.0")
         except ConfigurationError as error:
             problems.append(f"{where}: {error}")
     if spec.interface not in schema.INTERFACES:

@@ -494,17 +494,22 @@ def test_a_pythonfmu3_cs_fmu_is_refused_a_start_time_other_than_zero(fmi3_dir):
     assert "cannot start at t = 1 s" in one_line(error)
 
 
-def test_an_me_fmu_with_event_indicators_is_refused(external_fmus):
+def test_an_me_fmu_with_event_indicators_runs_and_its_crossing_is_located(external_fmus):
+    """A pythonfmu3 ball (not ours) whose indicator h crosses zero and whose FMU does nothing
+    about it: one state event, at the closed-form impact time sqrt(2 h0 / g)."""
     path = external_fmus["ball"]
     assert read_fmu(path).event_indicators == 1
     cache = FmuCache()
-    with pytest.raises(ConfigurationError) as error:  # when the component is made, before any run
-        Fmi3ModelExchangeComponent("ball", read_fmu(path).variables, path, {}, cache)
-    with pytest.raises(ConfigurationError, match="event indicator"):
-        fmi3_component("ball", read_fmu(path).variables, path, {}, cache, "me")
-    cache.cleanup()
-    assert one_line(error) == ("ball: BouncingBall.fmu has 1 event indicator(s): state events are not supported "
-                               "by the master's model-exchange integration")
+    ball = fmi3_component("ball", read_fmu(path).variables, path, {}, cache, "me", SolverSettings(substeps=1))
+    try:
+        ball.start(0.0, 1.0)
+        for k in range(100):
+            ball.do_step(k * 0.01, 0.01)
+    finally:
+        ball.close()
+        cache.cleanup()
+    assert ball.events["state"] == 1
+    assert abs(ball.event_times[0] - (2 * 1.0 / 9.81) ** 0.5) < 1e-10
 
 
 @pytest.mark.parametrize("interface", ["cs", "me"])

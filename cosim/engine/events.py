@@ -16,12 +16,13 @@ the integrator finds the same crossing again.
     step's start to each trial time, so the located time is where the integrator's own
     solution crosses. Returns the bracket's right end, where the sign has changed.
 :class:`EventStorm`
-    The guard against a chain of events that does not settle (a Zeno ball): too many state
-    events with almost no time between them is an error, not an endless loop.
+    The guard against a chain of events that does not settle (a Zeno ball): 100 state events
+    within 1 microsecond is an error, not an endless loop.
 """
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -145,16 +146,16 @@ def locate_crossing(indicators_at: Callable[[float], Sequence[float]], start: fl
 
 
 class EventStorm:
-    """Counts state events that follow each other with almost no time between them.
+    """Counts state events crowding into a short time: a chain that does not settle.
 
     Parameters
     ----------
     name : str
         The component, for the message.
     max_events : int
-        How many events in a row, each within ``gap`` of the previous one, make a storm.
-    gap : float
-        Spacing (s) below which two events count as one chain.
+        How many state events within ``window`` make a storm.
+    window : float
+        Width (s) of the window.
 
     Raises
     ------
@@ -162,24 +163,17 @@ class EventStorm:
         From :meth:`note`, one line: the events do not settle.
     """
 
-    def __init__(self, name: str, max_events: int = 100, gap: float = 1e-9) -> None:
+    def __init__(self, name: str, max_events: int = 100, window: float = 1e-6) -> None:
         self.name = name
         self.max_events = max_events
-        self.gap = gap
-        self._last = -math.inf
-        self._chain = 0
-        self._chain_start = math.nan
+        self.window = window
+        self._times: deque[float] = deque(maxlen=max_events)
 
     def note(self, t: float) -> None:
-        """Record a state event at ``t``; raise once the chain is a storm."""
-        if t - self._last < self.gap:
-            self._chain += 1
-        else:
-            self._chain = 1
-            self._chain_start = t
-        self._last = t
-        if self._chain >= self.max_events:
+        """Record a state event at ``t``; raise once ``max_events`` fall within ``window``."""
+        self._times.append(t)
+        if len(self._times) == self.max_events and t - self._times[0] < self.window:
             raise SimulationError(
-                f"{self.name}: event storm: {self._chain} state events between t = {self._chain_start:.12g} s "
-                f"and {t:.12g} s, each within {self.gap:g} s of the last (the events do not settle, "
-                "e.g. a Zeno solution such as a ball bouncing to rest)")
+                f"{self.name}: event storm: {self.max_events} state events between t = {self._times[0]:.12g} s "
+                f"and {t:.12g} s (less than {self.window:g} s): the events do not settle "
+                "(a Zeno solution, e.g. a ball bouncing to rest without a minimum rebound speed)")

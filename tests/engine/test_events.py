@@ -84,12 +84,11 @@ def test_bad_brackets_are_refused():
         locate_crossing(lambda t: [t], 1.0, 1.0, [1.0], [-1.0])
 
 
-def test_event_storm_is_a_chain_of_close_events_and_a_pause_resets_it():
-    storm = EventStorm("ball", max_events=5, gap=1e-9)
+def test_event_storm_is_many_events_in_a_short_window_and_spread_events_are_not():
+    storm = EventStorm("ball", max_events=5, window=1e-6)
+    for k in range(20):  # 5 events in any 1.6 microseconds: spread enough
+        storm.note(1.0 + k * 4e-7)
     for k in range(4):
-        storm.note(1.0 + k * 1e-10)
-    storm.note(2.0)  # a pause: a new chain
-    for k in range(1, 4):
         storm.note(2.0 + k * 1e-10)
-    with pytest.raises(SimulationError, match=r"^ball: event storm: 5 state events between t = 2 s"):
+    with pytest.raises(SimulationError, match=r"^ball: event storm: 5 state events between t = 2 s and 2.0000000004 s"):
         storm.note(2.0 + 4e-10)
