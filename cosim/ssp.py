@@ -164,6 +164,12 @@ class _Variable:
     unit: str
 
 
+def _interfaces_of(path: Path) -> tuple[str, ...]:
+    from cosim.fmi3_components import interfaces_of
+
+    return interfaces_of(path)
+
+
 def _fmu_interface(path: Path) -> tuple[dict[str, _Variable], dict[str, dict[str, float]]]:
     """Variables and unit definitions (base-unit attributes) of the FMU at ``path``, any FMI version."""
     from fmpy import read_model_description
@@ -310,6 +316,8 @@ def write_ssp(system: SystemDescription, fmu_paths: Mapping[str, Path], path: st
         element = etree.SubElement(elements, _q("ssd", "Component"), name=component,
                                    source=f"resources/{resources[fmus[component].resolve()]}",
                                    type=FMU_TYPE)
+        if spec.interface == "me" and "me" in _interfaces_of(fmus[component]):
+            element.set("implementation", "ModelExchange")  # else the FMU runs as what it offers
         connectors = [v for v in variables.values()
                       if (v.causality == "output" and v.kind in ("Real", "Integer", "Boolean"))
                       or (v.causality == "input" and v.name in connected_inputs[component])]
@@ -731,9 +739,10 @@ def read_ssp(path: str | os.PathLike, extract_dir: str | os.PathLike | None = No
         kind = element.get("type", FMU_TYPE)
         if kind != FMU_TYPE:
             raise ConfigurationError(f"{here}: component type {kind!r} is not supported (FMUs are)")
-        if element.get("implementation", "any") not in ("any", "CoSimulation"):
-            raise ConfigurationError(f"{here}: implementation {element.get('implementation')!r} is not supported "
-                                     "(co-simulation is)")
+        implementation = element.get("implementation", "any")
+        if implementation not in ("any", "CoSimulation", "ModelExchange"):
+            raise ConfigurationError(f"{here}: implementation {implementation!r} is not supported "
+                                     "(CoSimulation, ModelExchange and any are)")
         hint = _osp_step_hint(element)
         if hint is not None and base_step is not None and not math.isclose(hint, base_step, rel_tol=1e-9):
             raise ConfigurationError(f"{here}: step size hint {hint:g} s differs from the system step "
@@ -765,6 +774,8 @@ def read_ssp(path: str | os.PathLike, extract_dir: str | os.PathLike | None = No
         for pname, pkind, text, unit in _bindings(element, root, here):
             parameters[pname] = _parameter(variables, pname, pkind, text, unit, units, here)
         components[name] = {"fmu": str(fmu), "parameters": parameters}
+        if implementation == "ModelExchange":
+            components[name]["interface"] = "me"
 
     for pname, pkind, text, unit in _bindings(system, root, f"{where}: system"):
         owner = next((c for c in sorted(components, key=len, reverse=True) if pname.startswith(c + ".")), None)
