@@ -40,6 +40,7 @@ import numpy as np
 
 from plant_models.base import Model
 
+from cosim.engine.typed import ROW_TYPES as _ROW_TYPES
 from cosim.errors import SimulationError
 from cosim.fmu_slave import LazyEvaluation, VariableSpec
 
@@ -60,7 +61,11 @@ class Component(ABC):
     def __init__(self, name: str, variables: dict[str, VariableSpec]) -> None:
         self.name = name
         self.variables = variables
+        # Real outputs first (the FMU components' fast path reads them as one block), then the
+        # others the row carries (cosim.engine.typed)
         self.output_names = [n for n, v in variables.items() if v.causality == "output" and v.type == "Real"]
+        self.output_names += [n for n, v in variables.items() if v.causality == "output"
+                              and v.type != "Real" and v.type in _ROW_TYPES]
         self.text_output_names = [n for n, v in variables.items() if v.causality == "output" and v.type == "String"]
         self.input_names: list[str] = []
         self.feedthrough = True
@@ -351,14 +356,20 @@ class FmuComponent(BufferedOutputs):
         def raw(name: str) -> Any:
             return prototype(ctypes.cast(getattr(self._fmu.dll, name), ctypes.c_void_p).value)
 
+        from cosim.engine.typed import TypedTransfer
+
         self._set_real, self._get_real, self._do_step = raw("fmi2SetReal"), raw("fmi2GetReal"), raw("fmi2DoStep")
-        n_in, n_out = len(self.input_names), len(self.output_names)
+        description = self.cache.get(self.path)[1]
+        self._typed_in = TypedTransfer(self._fmu, description, self.input_names)
+        self._typed_out = TypedTransfer(self._fmu, description, self.output_names)
+        real_in, real_out = self._typed_in.float_names, self._typed_out.float_names  # Real outputs come first
+        n_in, n_out = len(real_in), len(self.output_names)
         self._instance = ctypes.c_void_p(self._fmu.component)
-        self._in_vr = (fmi2ValueReference * n_in)(*[self.variables[n].value_reference for n in self.input_names])
-        self._out_vr = (fmi2ValueReference * n_out)(*[self.variables[n].value_reference for n in self.output_names])
+        self._in_vr = (fmi2ValueReference * n_in)(*[self.variables[n].value_reference for n in real_in])
+        self._out_vr = (fmi2ValueReference * len(real_out))(*[self.variables[n].value_reference for n in real_out])
         self._in_buf = (fmi2Real * n_in)()
         self._out_buf = (fmi2Real * n_out)()
-        self._in_count, self._out_count = ctypes.c_size_t(n_in), ctypes.c_size_t(n_out)
+        self._in_count, self._out_count = ctypes.c_size_t(n_in), ctypes.c_size_t(len(real_out))
         self._in_view = np.ctypeslib.as_array(self._in_buf) if n_in else np.zeros(0)
         self._out_view = np.ctypeslib.as_array(self._out_buf) if n_out else np.zeros(0)
         self._n_in, self._n_out = n_in, n_out
@@ -372,12 +383,12 @@ class FmuComponent(BufferedOutputs):
             refs, values = by_type.setdefault(spec.type, ([], []))
             refs.append(spec.value_reference)
             values.append(value)
-        setters = {"Real": self._fmu.setReal, "Integer": self._fmu.setInteger,
+        setters = {"Real": self._fmu.setReal, "Integer": self._fmu.setInteger, "Enumeration": self._fmu.setInteger,
                    "Boolean": self._fmu.setBoolean, "String": self._fmu.setString}
         for kind, (refs, values) in by_type.items():
             if kind == "Real":
                 values = [float(v) for v in values]
-            elif kind == "Integer":
+            elif kind in ("Integer", "Enumeration"):
                 values = [int(v) for v in values]
             elif kind == "Boolean":
                 values = [bool(v) for v in values]
@@ -388,6 +399,9 @@ class FmuComponent(BufferedOutputs):
     # -- the per-step calls --------------------------------------------------------------------
 
     def set_inputs(self, values: np.ndarray) -> None:
+        if self._typed_in.typed:
+            self._call_or_raise("setting non-Real inputs", self._typed_in.write_from, values)
+            values = values[self._typed_in.float_positions]
         if self._n_in:
             self._in_view[:] = values
             status = self._set_real(self._instance, self._in_vr, self._in_count, self._in_buf)
@@ -399,6 +413,8 @@ class FmuComponent(BufferedOutputs):
             status = self._get_real(self._instance, self._out_vr, self._out_count, self._out_buf)
             if status > 1:
                 self._check(status, "fmi2GetReal")
+            if self._typed_out.typed:
+                self._call_or_raise("getting non-Real outputs", self._typed_out.read_into, self._out_view)
         return self._out_view
 
     def do_step(self, t: float, h: float) -> None:

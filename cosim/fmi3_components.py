@@ -77,7 +77,7 @@ _TYPE_FAMILY = {
     "Float64": "Real", "Float32": "Float32",
     "Int8": "Integer", "UInt8": "Integer", "Int16": "Integer", "UInt16": "Integer",
     "Int32": "Integer", "UInt32": "Integer", "Int64": "Integer", "UInt64": "Integer",
-    "Enumeration": "Integer", "Boolean": "Boolean", "String": "String",
+    "Enumeration": "Enumeration", "Boolean": "Boolean", "String": "String",
     "Binary": "Binary", "Clock": "Clock",
     "Real": "Real", "Integer": "Integer",
 }
@@ -241,7 +241,7 @@ def read_fmu(path: Path) -> FmuInfo:
         if start is not None:
             if family == "Real":
                 start = float(start)
-            elif family == "Integer":
+            elif family in ("Integer", "Enumeration"):
                 start = int(start)
             elif family == "Boolean":
                 start = start in (True, "true", "1", 1)
@@ -386,16 +386,34 @@ class _Fmi3Component(BufferedOutputs):
         dll = self._fmu.dll
         self._set_float64, self._get_float64 = dll.fmi3SetFloat64, dll.fmi3GetFloat64
         self._instance = self._fmu.component
-        n_in, n_out = len(self.input_names), len(self.output_names)
-        self._in_vr = (fmi3ValueReference * n_in)(*[self.variables[n].value_reference for n in self.input_names])
-        self._out_vr = (fmi3ValueReference * n_out)(*[self.variables[n].value_reference for n in self.output_names])
+        self._split_transfers()
+        real_in, real_out = self._typed_in.float_names, self._typed_out.float_names  # Real outputs come first
+        n_in, n_out = len(real_in), len(self.output_names)
+        self._in_vr = (fmi3ValueReference * n_in)(*[self.variables[n].value_reference for n in real_in])
+        self._out_vr = (fmi3ValueReference * len(real_out))(*[self.variables[n].value_reference for n in real_out])
         self._in_buf = (fmi3Float64 * n_in)()
         self._out_buf = (fmi3Float64 * n_out)()
         self._in_view = np.ctypeslib.as_array(self._in_buf) if n_in else np.zeros(0)
         self._out_view = np.ctypeslib.as_array(self._out_buf) if n_out else np.zeros(0)
-        self._n_in, self._n_out = n_in, n_out
+        self._n_in, self._n_out, self._n_real_out = n_in, n_out, len(real_out)
+
+    def _split_transfers(self) -> None:
+        """The inputs' and outputs' typed (non-Float64) transfers (:mod:`cosim.engine.typed`)."""
+        from cosim.engine.typed import TypedTransfer
+
+        description = self.cache.get(self.path)[1]
+        self._typed_in = TypedTransfer(self._fmu, description, self.input_names)
+        self._typed_out = TypedTransfer(self._fmu, description, self.output_names)
+
+    def _real_inputs(self, values: np.ndarray) -> np.ndarray:
+        """Set the typed inputs of ``values``; return its Float64 part."""
+        if self._typed_in.typed:
+            self._guard("setting non-Float64 inputs", self._typed_in.write_from, values)
+            return values[self._typed_in.float_positions]
+        return values
 
     def set_inputs(self, values: np.ndarray) -> None:
+        values = self._real_inputs(values)
         if self._n_in:
             self._in_view[:] = values
             status = self._set_float64(self._instance, self._in_vr, self._n_in, self._in_buf, self._n_in)
@@ -404,9 +422,12 @@ class _Fmi3Component(BufferedOutputs):
 
     def get_outputs(self) -> np.ndarray:
         if self._n_out:
-            status = self._get_float64(self._instance, self._out_vr, self._n_out, self._out_buf, self._n_out)
+            n = self._n_real_out
+            status = self._get_float64(self._instance, self._out_vr, n, self._out_buf, n)
             if status > 1:
                 self._check(status, "fmi3GetFloat64")
+            if self._typed_out.typed:
+                self._guard("getting non-Float64 outputs", self._typed_out.read_into, self._out_view)
         return self._out_view
 
     def text_outputs(self) -> dict[str, str]:
@@ -605,7 +626,13 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         self._read_nominals()
         self._z = self._indicators()
         self._prepare_transfer()
-        self._discrete_inputs = any(self.variables[n].variability == "discrete" for n in self.input_names)
+        self._discrete_positions = np.array([k for k, n in enumerate(self.input_names)
+                                             if self.variables[n].variability == "discrete"], dtype=int)
+        self._discrete_inputs = bool(len(self._discrete_positions))
+        self._continuous_inputs = np.array([self.variables[n].variability != "discrete" for n in self.input_names],
+                                           dtype=bool)
+        self._last_inputs = np.full(len(self.input_names), np.nan)
+        self._last_discrete = np.full(len(self._discrete_positions), np.nan)
         self._held = np.full(self._n_in, np.nan)  # inputs of the last (re)start of CVODE
         if self.solver.solver == "cvode" and nx:
             self._start_cvode(start_time)
@@ -698,6 +725,7 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         self.events[kind] += 1
         self._guard(f"{self._api}EnterEventMode", fmu.enterEventMode)
         if apply_inputs:
+            self._in_view[:] = self._real_inputs(self._last_inputs)
             self._send_inputs()
         self._update_discrete_states(t)
         self._guard(f"{self._api}EnterContinuousTimeMode", fmu.enterContinuousTimeMode)
@@ -731,13 +759,23 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
             self._check(status, "fmi3SetFloat64")
 
     def set_inputs(self, values: np.ndarray) -> None:
-        if not self._n_in:
+        if not len(self.input_names):
             return
-        self._in_view[:] = values
+        self._last_inputs = np.array(values, dtype=float)
         if self._discrete_inputs:
-            self._event(self._time, apply_inputs=True, kind="input")  # discrete inputs change only in Event Mode
-        else:
-            self._send_inputs()
+            # discrete inputs change only in Event Mode, entered where one of them changed
+            discrete = self._last_inputs[self._discrete_positions]
+            if not np.array_equal(discrete, self._last_discrete):
+                self._last_discrete = discrete
+                self._event(self._time, apply_inputs=True, kind="input")
+                return
+        # Continuous-Time Mode: the continuous inputs only (Float64 through the fast path)
+        floats = self._typed_in.float_positions
+        if floats is not None:
+            self._guard("setting Float32 inputs", self._typed_in.write_from, values, self._continuous_inputs)
+            values = values[floats]
+        self._in_view[:] = values
+        self._send_inputs()
 
     def do_step(self, t: float, h: float) -> None:
         self._set_time(t)

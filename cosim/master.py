@@ -85,6 +85,9 @@ class Recording:
     events : dict
         Events each model-exchange component handled, by kind:
         ``{"ball": {"time": 0, "state": 11, "step": 0, "input": 0}}``.
+    types : dict
+        Variable type of each column that is not Real (``"Integer"``, ``"Enumeration"``,
+        ``"Boolean"``, ``"Float32"``): :meth:`frame` gives those columns their dtype.
     """
 
     time: np.ndarray
@@ -97,6 +100,7 @@ class Recording:
     status: str = "completed"
     warnings: list[str] = field(default_factory=list)
     events: dict[str, dict[str, int]] = field(default_factory=dict)
+    types: dict[str, str] = field(default_factory=dict)
 
     @property
     def completed(self) -> bool:
@@ -107,6 +111,10 @@ class Recording:
         import pandas as pd
 
         frame = pd.DataFrame(self.values, columns=self.columns, index=pd.Index(self.time, name="time"))
+        if self.types:
+            from cosim.engine.typed import typed_frame
+
+            frame = typed_frame(frame, self.types)
         return frame
 
 
@@ -489,17 +497,19 @@ def _simulate(system: SystemDescription, backend: str, fmu_dir: Path | None, pro
     if algorithm is None:
         raise SimulationError("no component could be set up")
     count = recorder.count
-    units = {}
+    units, types = {}, {}
     for c in components:
         for name in c.output_names:
             units[f"{c.name}.{name}"] = c.variables[name].unit
+            if c.variables[name].type != "Real":
+                types[f"{c.name}.{name}"] = c.variables[name].type
     if interrupts.pending() and status == "failed":  # the signal made an FMU call fail
         status = "interrupted"
         error = f"interrupted by {interrupts.SIGNAL_NAMES[interrupts.pending()]} at t = {t:.6g} s"
     return Recording(time=recorder.time[:count].copy(), columns=algorithm.columns,
                      values=recorder.values[:count].copy(), units=units, text_outputs=texts,
                      wall_time=time.perf_counter() - started, error=error, status=status,
-                     warnings=warnings, events=events)
+                     warnings=warnings, events=events, types=types)
 
 
 def _start_value_hint(algorithm: FixedStepAlgorithm | None, name: str) -> str:

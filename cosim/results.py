@@ -72,7 +72,8 @@ def _read_json(path: Path) -> dict[str, Any]:
 _FIELDS = {"rows": int, "metric_rows": int, "status": str, "error": str, "wall_time_s": (int, float),
            "recorded_until": (int, float), "step": (int, float), "start_time": (int, float),
            "stop_time": (int, float), "backend": str, "case": str, "scenario": str, "title": str,
-           "text_outputs": dict, "units": dict, "warnings": list, "components": dict, "events": dict}
+           "text_outputs": dict, "units": dict, "warnings": list, "components": dict, "events": dict,
+           "types": dict}
 
 
 def _check_fields(path: Path, metadata: dict[str, Any]) -> None:
@@ -157,7 +158,11 @@ def write_timeseries_csv(frame: pd.DataFrame, path: Path) -> None:
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
-    table = pa.Table.from_pandas(frame.reset_index(), preserve_index=False)
+    frame = frame.reset_index()
+    for column in frame.columns:  # an Enumeration's column: its values (CSV has no dictionary type)
+        if isinstance(frame[column].dtype, pd.CategoricalDtype):
+            frame[column] = frame[column].astype(frame[column].cat.categories.dtype)
+    table = pa.Table.from_pandas(frame, preserve_index=False)
     header = ",".join(_csv_field(str(name)) for name in table.column_names) + "\n"
     with open(path, "wb") as out:
         out.write(header.encode("utf-8"))
@@ -240,6 +245,11 @@ class Result:
         if len(metric_counts) > 1:
             raise ResultError(f"{directory} is inconsistent: metrics rows differ between metrics.parquet, "
                               "metrics.csv and result.json")
+        for column, kind in (metadata.get("types") or {}).items():
+            # parquet keeps Int64 and boolean; an Enumeration's category comes back as integers
+            if kind == "Enumeration" and column in timeseries and not isinstance(timeseries[column].dtype,
+                                                                                  pd.CategoricalDtype):
+                timeseries[column] = timeseries[column].astype("Int64").astype("category")
         return cls(timeseries=timeseries, metrics=metrics, metadata=metadata)
 
     def __eq__(self, other: object) -> bool:

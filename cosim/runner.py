@@ -101,6 +101,7 @@ def _result(scenario: Scenario, case: Case, system: SystemDescription, recording
         "error": recording.error,
         "warnings": list(recording.warnings),
         "events": recording.events,
+        "types": recording.types,
         "recorded_until": float(recording.time[-1]) if len(recording.time) else None,
         "wall_time_s": recording.wall_time,
         "versions": package_versions,

@@ -141,11 +141,14 @@ class SystemDescription:
         return component_variables(self.components[instance])
 
     def recorded_columns(self) -> dict[str, str]:
-        """``"<instance>.<variable>"`` of every Real output a run records -> its unit."""
+        """``"<instance>.<variable>"`` of every output a run records (Real, and the other
+        types the row carries: :mod:`cosim.engine.typed`) -> its unit."""
+        from cosim.engine.typed import ROW_TYPES
+
         columns = {}
         for name in self.components:
             for variable, spec in self.variables(name).items():
-                if spec.causality == "output" and spec.type == "Real":
+                if spec.causality == "output" and spec.type in ROW_TYPES:
                     columns[f"{name}.{variable}"] = spec.unit
         return columns
 
@@ -309,11 +312,14 @@ def _check_component(spec: ComponentSpec, where: str, problems: list[str]) -> No
 
 
 def _check_connections(system: SystemDescription, problems: list[str]) -> None:
+    from cosim.engine.typed import ROW_TYPES, connection_kind
+
     where = system.source
     driven: dict[tuple[str, str], Connection] = {}
     told: set[tuple[str, str, str]] = set()  # (instance, port, problem): a vector's elements once
     for connection in system.connections:
         ok = True
+        kinds: list[str] = []
         for end, role in ((connection.source, "output"), (connection.target, "input")):
             instance, variable = end
             if instance not in system.components:
@@ -333,7 +339,8 @@ def _check_connections(system: SystemDescription, problems: list[str]) -> None:
                 continue
             spec = variables[variable]
             key = (instance, spec.owner, role)
-            if spec.causality != role or spec.type != "Real":
+            kinds.append(spec.type)
+            if spec.causality != role or spec.type not in ROW_TYPES:
                 ok = False
                 if key in told:
                     continue
@@ -343,11 +350,22 @@ def _check_connections(system: SystemDescription, problems: list[str]) -> None:
                     f"{where}: connection {connection}: {instance}.{variable} is {_article(spec.causality)} "
                     f"{spec.causality}, not {_article(role)} {role}")
                 ok = False
-            elif spec.type != "Real":
+            elif spec.type not in ROW_TYPES:
                 problems.append(
-                    f"{where}: connection {connection}: only Real variables can be connected "
-                    f"({instance}.{variable} is {spec.type})")
+                    f"{where}: connection {connection}: {spec.type} variables cannot be connected "
+                    f"({instance}.{variable} is {spec.type}; Real, Float32, Integer, Enumeration and Boolean can)")
                 ok = False
+                break  # one line per connection
+        if ok and len(kinds) == 2 and connection_kind(kinds[0]) != connection_kind(kinds[1]):
+            problems.append(
+                f"{where}: connection {connection}: type mismatch: {'.'.join(connection.source)} is {kinds[0]}, "
+                f"{'.'.join(connection.target)} is {kinds[1]} (a connection joins variables of one kind)")
+            ok = False
+        elif ok and (connection.factor, connection.offset) != (1.0, 0.0) and connection_kind(kinds[0]) != "Real":
+            problems.append(
+                f"{where}: connection {connection}: a factor or offset applies to Real variables only "
+                f"({'.'.join(connection.source)} is {kinds[0]})")
+            ok = False
         if ok and connection.target in driven:
             problems.append(
                 f"{where}: input {'.'.join(connection.target)} is connected twice: "

@@ -39,6 +39,8 @@ class Variable:
     initial: str | None = None
     derivative_of: int | None = None  # value reference of the state this is the derivative of
     fmi3_type: str | None = None
+    declared_type: str | None = None  # an Enumeration's type (ModelSpec.enumerations)
+    depends_on: int | None = None  # an output's one input (value reference); default none
 
 
 def _ball() -> list[Variable]:
@@ -86,20 +88,47 @@ def _two_indicators() -> list[Variable]:
     ]
 
 
+def _feedthrough() -> list[Variable]:
+    def pair(vr, name, kind, fmi3_type=None, start=0, declared=None, variability="discrete"):
+        return [Variable(f"u_{name}", vr, kind, "input", variability, start=start, fmi3_type=fmi3_type,
+                         declared_type=declared),
+                Variable(f"y_{name}", vr + 1, kind, "output", variability, fmi3_type=fmi3_type,
+                         declared_type=declared, depends_on=vr)]
+    return [
+        *pair(1, "real", "Real", start=0.0, variability="continuous"),
+        *pair(3, "f32", "Real", "Float32", start=0.0, variability="continuous"),
+        *pair(5, "int", "Integer", "Int32"),
+        *pair(7, "i8", "Integer", "Int8"),
+        *pair(9, "u16", "Integer", "UInt16"),
+        *pair(11, "i64", "Integer", "Int64"),
+        *pair(13, "bool", "Boolean", start=False),
+        *pair(15, "mode", "Enumeration", start=1, declared="Mode"),
+        *pair(17, "text", "String", start="world"),
+        Variable("updates", 19, "Integer", "output", "discrete", fmi3_type="Int32"),
+        Variable("offset", 20, "Integer", "parameter", "fixed", start=1, fmi3_type="Int32"),
+        Variable("invert", 21, "Boolean", "parameter", "fixed", start=True),
+        Variable("label", 22, "String", "parameter", "fixed", start="hello"),
+    ]
+
+
 @dataclass(frozen=True)
 class ModelSpec:
     """A test model: its C file, variables and event indicators (value references of the
-    variables that hold them, FMI 3.0 lists them)."""
+    variables that hold them, FMI 3.0 lists them), and its enumeration types
+    (name -> item names, values from 1)."""
 
     source: str
     variables: tuple[Variable, ...]
     indicators: tuple[int, ...] = ()
+    enumerations: tuple[tuple[str, tuple[str, ...]], ...] = ()
 
 
 MODELS: dict[str, ModelSpec] = {
     "bouncing_ball": ModelSpec("bouncing_ball.c", tuple(_ball()), indicators=(1,)),
     "stair": ModelSpec("stair.c", tuple(_stair())),
     "two_indicators": ModelSpec("two_indicators.c", tuple(_two_indicators()), indicators=(13, 14)),
+    "feedthrough": ModelSpec("feedthrough.c", tuple(_feedthrough()),
+                             enumerations=(("Mode", ("off", "slow", "fast")),)),
 }
 
 
@@ -116,13 +145,22 @@ def _fmi2_description(name: str, spec: ModelSpec) -> str:
         f'<fmiModelDescription fmiVersion="2.0" modelName="{name}" guid="{{robocosim-test-{name}}}" '
         f'generationTool="robocosim tests (C)" numberOfEventIndicators="{len(spec.indicators)}">',
         f'  <ModelExchange modelIdentifier="{name}"/>',
-        "  <ModelVariables>",
     ]
+    if spec.enumerations:
+        lines.append("  <TypeDefinitions>")
+        for type_name, items in spec.enumerations:
+            lines.append(f'    <SimpleType name="{type_name}"><Enumeration>')
+            lines += [f'      <Item name="{item}" value="{k + 1}"/>' for k, item in enumerate(items)]
+            lines.append("    </Enumeration></SimpleType>")
+        lines.append("  </TypeDefinitions>")
+    lines.append("  <ModelVariables>")
     for v in spec.variables:
         attributes = f'name={quoteattr(v.name)} valueReference="{v.vr}" causality="{v.causality}" variability="{v.variability}"'
         if v.initial:
             attributes += f' initial="{v.initial}"'
         element = f"<{v.type}"
+        if v.declared_type:
+            element += f' declaredType="{v.declared_type}"'
         if v.start is not None:
             element += f' start="{_start_text(v.start)}"'
         if v.derivative_of is not None:
@@ -133,7 +171,8 @@ def _fmi2_description(name: str, spec: ModelSpec) -> str:
     outputs = [v for v in spec.variables if v.causality == "output"]
     if outputs:
         lines.append("    <Outputs>")
-        lines += [f'      <Unknown index="{index[v.vr]}" dependencies=""/>' for v in outputs]
+        lines += [f'      <Unknown index="{index[v.vr]}" dependencies="{index.get(v.depends_on, "")}"/>'
+                  for v in outputs]
         lines.append("    </Outputs>")
     derivatives = [v for v in spec.variables if v.derivative_of is not None]
     if derivatives:
@@ -150,22 +189,37 @@ def _fmi3_description(name: str, spec: ModelSpec) -> str:
         f'<fmiModelDescription fmiVersion="3.0" modelName="{name}" instantiationToken="{{robocosim-test-{name}}}" '
         'generationTool="robocosim tests (C)">',
         f'  <ModelExchange modelIdentifier="{name}" needsCompletedIntegratorStep="true"/>',
+    ]
+    if spec.enumerations:
+        lines.append("  <TypeDefinitions>")
+        for type_name, items in spec.enumerations:
+            lines.append(f'    <EnumerationType name="{type_name}">')
+            lines += [f'      <Item name="{item}" value="{k + 1}"/>' for k, item in enumerate(items)]
+            lines.append("    </EnumerationType>")
+        lines.append("  </TypeDefinitions>")
+    lines += [
         "  <ModelVariables>",
         '    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>',
     ]
     for v in spec.variables:
         kind = v.fmi3_type or {"Real": "Float64"}.get(v.type, v.type)
         attributes = f'name={quoteattr(v.name)} valueReference="{v.vr}" causality="{v.causality}" variability="{v.variability}"'
+        if v.declared_type:
+            attributes += f' declaredType="{v.declared_type}"'
         if v.initial:
             attributes += f' initial="{v.initial}"'
-        if v.start is not None:
+        if v.start is not None and kind != "String":
             attributes += f' start="{_start_text(v.start)}"'
         if v.derivative_of is not None:
             attributes += f' derivative="{v.derivative_of}"'
-        lines.append(f"    <{kind} {attributes}/>")
+        if kind == "String" and v.start is not None:  # FMI 3.0: a String's start is an element
+            lines.append(f'    <String {attributes}><Start value={quoteattr(str(v.start))}/></String>')
+        else:
+            lines.append(f"    <{kind} {attributes}/>")
     lines.append("  </ModelVariables>")
     lines.append("  <ModelStructure>")
-    lines += [f'    <Output valueReference="{v.vr}" dependencies=""/>' for v in spec.variables if v.causality == "output"]
+    lines += [f'    <Output valueReference="{v.vr}" dependencies="{v.depends_on or ""}"/>'
+              for v in spec.variables if v.causality == "output"]
     lines += [f'    <ContinuousStateDerivative valueReference="{v.vr}"/>' for v in spec.variables
               if v.derivative_of is not None]
     lines += [f'    <EventIndicator valueReference="{vr}"/>' for vr in spec.indicators]

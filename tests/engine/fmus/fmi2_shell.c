@@ -73,6 +73,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer value[]) {
+    model_calculate(&INSTANCE->m);
     for (size_t k = 0; k < n; k++) {
         if (vr[k] >= MAX_SLOTS) return fmi2Error;
         value[k] = (fmi2Integer)INSTANCE->m.i[vr[k]];
@@ -81,6 +82,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean value[]) {
+    model_calculate(&INSTANCE->m);
     for (size_t k = 0; k < n; k++) {
         if (vr[k] >= MAX_SLOTS) return fmi2Error;
         value[k] = INSTANCE->m.b[vr[k]] ? fmi2True : fmi2False;
@@ -89,6 +91,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String value[]) {
+    model_calculate(&INSTANCE->m);
     for (size_t k = 0; k < n; k++) {
         if (vr[k] >= MAX_SLOTS) return fmi2Error;
         value[k] = INSTANCE->m.s[vr[k]];

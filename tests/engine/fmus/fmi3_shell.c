@@ -88,14 +88,14 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 
 GETTER(fmi3GetFloat64, fmi3Float64, r, 1)
 GETTER(fmi3GetFloat32, fmi3Float32, r, 1)
-GETTER(fmi3GetInt8, fmi3Int8, i, 0)
-GETTER(fmi3GetUInt8, fmi3UInt8, i, 0)
-GETTER(fmi3GetInt16, fmi3Int16, i, 0)
-GETTER(fmi3GetUInt16, fmi3UInt16, i, 0)
-GETTER(fmi3GetInt32, fmi3Int32, i, 0)
-GETTER(fmi3GetUInt32, fmi3UInt32, i, 0)
-GETTER(fmi3GetInt64, fmi3Int64, i, 0)
-GETTER(fmi3GetUInt64, fmi3UInt64, i, 0)
+GETTER(fmi3GetInt8, fmi3Int8, i, 1)
+GETTER(fmi3GetUInt8, fmi3UInt8, i, 1)
+GETTER(fmi3GetInt16, fmi3Int16, i, 1)
+GETTER(fmi3GetUInt16, fmi3UInt16, i, 1)
+GETTER(fmi3GetInt32, fmi3Int32, i, 1)
+GETTER(fmi3GetUInt32, fmi3UInt32, i, 1)
+GETTER(fmi3GetInt64, fmi3Int64, i, 1)
+GETTER(fmi3GetUInt64, fmi3UInt64, i, 1)
 SETTER(fmi3SetFloat64, fmi3Float64, r, double)
 SETTER(fmi3SetFloat32, fmi3Float32, r, double)
 SETTER(fmi3SetInt8, fmi3Int8, i, long long)
@@ -109,6 +109,7 @@ SETTER(fmi3SetUInt64, fmi3UInt64, i, long long)
 
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[],
                           size_t nvalues) {
+    model_calculate(&INSTANCE->m);
     (void)nvalues;
     for (size_t k = 0; k < nvr; k++) values[k] = INSTANCE->m.b[vr[k]] != 0;
     return fmi3OK;
@@ -123,6 +124,7 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
 
 fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3String values[],
                          size_t nvalues) {
+    model_calculate(&INSTANCE->m);
     (void)nvalues;
     for (size_t k = 0; k < nvr; k++) values[k] = INSTANCE->m.s[vr[k]];
     return fmi3OK;

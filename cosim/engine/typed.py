@@ -1,0 +1,140 @@
+"""Variables other than 64-bit floats, carried through the master's float row.
+
+The master exchanges and records one row of float64 values per communication point. An
+FMU's Integer, Enumeration and Boolean variables (FMI 2.0), and Float32, Int8..Int64,
+UInt8..UInt64, Enumeration and Boolean ones (FMI 3.0), travel in that row too: a Boolean as
+0.0 or 1.0, an integer as its value -- exact up to 2**53 (an Int64 or UInt64 beyond that
+loses its low bits in the row; the standard's other integers always fit). Each component
+reads and writes them with the FMU's own typed calls (:class:`TypedTransfer`), the Float64
+ones through its fast prebuilt path; the recording gives every column back its type
+(:data:`PANDAS_DTYPES`: pandas ``Int64``, ``boolean``, ``category`` for an Enumeration).
+String variables stay out of the row: their final values are the run's ``text_outputs``.
+Binary variables (FMI 3.0) are neither connected nor recorded.
+
+A connection joins variables of one kind (:func:`connection_kind`): Real with Float32,
+integers of any width with each other, Enumeration with Enumeration, Boolean with Boolean.
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+__all__ = ["ROW_TYPES", "PANDAS_DTYPES", "connection_kind", "typed_frame", "TypedTransfer"]
+
+ROW_TYPES = ("Real", "Float32", "Integer", "Enumeration", "Boolean")
+"""Variable types (the FMI 2.0 vocabulary of :class:`cosim.fmu_slave.VariableSpec`; FMI 3.0
+types as :func:`cosim.fmi3_components.read_fmu` maps them) carried in the master's row."""
+
+PANDAS_DTYPES = {"Integer": "Int64", "Enumeration": "category", "Boolean": "boolean"}
+"""The pandas dtype a recorded column of each non-float type gets (Real, Float32: float64)."""
+
+_KINDS = {"Real": "Real", "Float32": "Real", "Integer": "Integer", "Enumeration": "Enumeration",
+          "Boolean": "Boolean", "String": "String"}
+
+
+def connection_kind(variable_type: str) -> str:
+    """What a connection must match: ``"Real"``, ``"Integer"``, ``"Enumeration"``,
+    ``"Boolean"`` or ``"String"`` (the type itself for anything else)."""
+    return _KINDS.get(variable_type, variable_type)
+
+
+def _call_name(fmi_type: str, fmi_version: str) -> str:
+    """The fmpy getter/setter suffix for a variable of ``fmi_type`` (its modelDescription type)."""
+    if fmi_version == "2.0":
+        return "Integer" if fmi_type in ("Integer", "Enumeration") else fmi_type
+    return "Int64" if fmi_type == "Enumeration" else fmi_type
+
+
+class TypedTransfer:
+    """Reads or writes the named variables of an fmpy FMU instance by position in a float vector.
+
+    Parameters
+    ----------
+    fmu : fmpy FMU2Slave, FMU2Model, FMU3Slave or FMU3Model
+        The instantiated FMU.
+    description : fmpy ModelDescription
+    names : sequence of str
+        The variables, in the vector's order.
+
+    Attributes
+    ----------
+    float_names : list of str
+        The Float64 (FMI 2.0: Real) variables, for the caller's fast path, in order.
+    float_positions : numpy.ndarray or None
+        Their positions in the vector; None when every variable is Float64 (the vector is
+        theirs as it is).
+    """
+
+    def __init__(self, fmu: Any, description: Any, names: Sequence[str]) -> None:
+        variables = {v.name: v for v in description.modelVariables}
+        version = "2.0" if description.fmiVersion == "2.0" else "3.0"
+        self.float_names: list[str] = []
+        float_positions: list[int] = []
+        groups: dict[str, tuple[str, list[int], list[int]]] = {}
+        for position, name in enumerate(names):
+            variable = variables[name]
+            if variable.type in ("Real", "Float64"):
+                self.float_names.append(name)
+                float_positions.append(position)
+                continue
+            call = _call_name(variable.type, version)
+            _, refs, positions = groups.setdefault(call, (variable.type, [], []))
+            refs.append(variable.valueReference)
+            positions.append(position)
+        self.float_positions = None if len(self.float_names) == len(names) else np.array(float_positions, dtype=int)
+        self._groups = [(getattr(fmu, f"get{call}"), getattr(fmu, f"set{call}"), _converter(call),
+                         np.array(refs, dtype=np.int64), np.array(positions, dtype=int))
+                        for call, (_, refs, positions) in groups.items()]
+
+    @property
+    def typed(self) -> bool:
+        """Whether any variable is not Float64."""
+        return bool(self._groups)
+
+    def read_into(self, vector: np.ndarray) -> None:
+        """Get the non-Float64 variables into their positions of ``vector``."""
+        for get, _, _, refs, positions in self._groups:
+            vector[positions] = np.asarray(get(refs.tolist()), dtype=float)
+
+    def write_from(self, vector: np.ndarray, only: np.ndarray | None = None) -> None:
+        """Set the non-Float64 variables from their positions of ``vector`` (Booleans:
+        nonzero is true; integers rounded); with ``only`` (a boolean mask over the
+        positions), those it marks."""
+        for _, put, convert, refs, positions in self._groups:
+            if only is not None:
+                chosen = only[positions]
+                refs, positions = refs[chosen], positions[chosen]
+                if not len(positions):
+                    continue
+            put(refs.tolist(), [convert(v) for v in vector[positions]])
+
+
+def _converter(call: str) -> Any:
+    """Python value of a row entry for a setter: bool (nonzero is true), float or int (rounded)."""
+    if call == "Boolean":
+        return lambda v: bool(v != 0)
+    if call.startswith("Float"):
+        return float
+    return lambda v: int(round(v))
+
+
+def typed_frame(frame: Any, types: dict[str, str]) -> Any:
+    """``frame`` (float columns) with each column of ``types`` given its dtype
+    (:data:`PANDAS_DTYPES`; NaN, a row not reached, becomes ``<NA>``)."""
+    import pandas as pd
+
+    frame = frame.copy()
+    for column, kind in types.items():
+        if column not in frame or kind not in PANDAS_DTYPES:
+            continue
+        values = frame[column]
+        if kind == "Boolean":
+            numbers = values.to_numpy(dtype=float)
+            flags = pd.array(numbers != 0, dtype="boolean")
+            flags[np.isnan(numbers)] = pd.NA
+            frame[column] = flags
+        else:
+            integers = values.round().astype("Int64")  # NaN -> <NA>
+            frame[column] = integers.astype("category") if kind == "Enumeration" else integers
+    return frame

@@ -1,0 +1,113 @@
+"""Every variable type recorded, set and connected: our C feedthrough FMU (FMI 2.0 and 3.0)
+driven by the C bouncing ball's Integer and Boolean outputs, against closed forms."""
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import robocosim
+from cosim.cli import main
+from helpers.c_fmus import c_fmu
+
+G, H0, E, V_MIN = 9.81, 1.0, 0.7, 0.1
+STEP, STOP = 0.01, 3.0
+
+
+def impact_times():
+    t1 = math.sqrt(2 * H0 / G)
+    times, speed = [t1], E * G * t1
+    while speed >= V_MIN:
+        times.append(times[-1] + 2 * speed / G)
+        speed *= E
+    return np.array(times)
+
+
+def scenario(tmp_path, parameters="", extra_connections=""):
+    path = tmp_path / "typed.toml"
+    path.write_text(f'''
+[experiment]
+step = {STEP}
+stop_time = {STOP}
+[components.ball]
+fmu = "{c_fmu("bouncing_ball", 2)}"
+interface = "me"
+[components.ft]
+fmu = "{c_fmu("feedthrough", 2)}"
+interface = "me"
+{parameters}
+[components.ft3]
+fmu = "{c_fmu("feedthrough", 3)}"
+interface = "me"
+[connections]
+"ball.bounces" = "ft.u_int"
+"ball.resting" = "ft.u_bool"
+"ball.h" = "ft.u_real"
+"ft.y_int" = "ft3.u_i64"
+"ft.y_bool" = "ft3.u_bool"
+"ft.y_mode" = "ft3.u_mode"
+"ft.y_real" = "ft3.u_f32"
+{extra_connections}
+''')
+    return path
+
+
+def test_every_type_is_recorded_with_its_dtype_and_connected(tmp_path):
+    out = tmp_path / "out"
+    result = robocosim.run(scenario(tmp_path), out=out)["run"]
+    series = result.timeseries
+    assert series["ball.bounces"].dtype == "Int64" and series["ft3.y_i64"].dtype == "Int64"
+    assert series["ball.resting"].dtype == "boolean" and series["ft3.y_bool"].dtype == "boolean"
+    assert isinstance(series["ft.y_mode"].dtype, pd.CategoricalDtype)
+    assert series["ft3.y_f32"].dtype == "float64" and series["ball.h"].dtype == "float64"
+    t = series.index.to_numpy()
+    impacts = impact_times()
+    # closed form of the ball's Integer and Boolean outputs on the grid (impacts between grid points)
+    bounces = np.searchsorted(impacts, t, side="right")
+    resting = t >= impacts[-1]
+    np.testing.assert_array_equal(series["ball.bounces"].to_numpy(dtype=int), bounces)
+    np.testing.assert_array_equal(series["ball.resting"].to_numpy(dtype=bool), resting)
+    # through the FMI 2.0 feedthrough (y_int = u + 1, y_bool = not u), then the FMI 3.0 one
+    # (Int32 -> Int64: y_i64 = u - 1; y_bool = not u; Real -> Float32: y_f32 = u / 2)
+    np.testing.assert_array_equal(series["ft.y_int"].to_numpy(dtype=int), bounces + 1)
+    np.testing.assert_array_equal(series["ft.y_bool"].to_numpy(dtype=bool), ~resting)
+    np.testing.assert_array_equal(series["ft3.y_i64"].to_numpy(dtype=int), bounces)
+    np.testing.assert_array_equal(series["ft3.y_bool"].to_numpy(dtype=bool), resting)
+    np.testing.assert_array_equal(series["ft3.y_f32"].to_numpy(),
+                                  (series["ball.h"].to_numpy() * 2).astype(np.float32) / np.float32(2))
+    assert set(series["ft3.y_mode"].astype(int)) == {1}
+    assert result.text_outputs == {"ft.y_text": "hello:world", "ft3.y_text": "hello:world"}
+    # a discrete input enters Event Mode only where it changed: at t0 and at each grid point
+    # after an impact (the last impact and the rest share one)
+    changes = 1 + len(np.unique(np.searchsorted(t, impacts, side="left")))
+    assert result.metadata["events"]["ft"]["input"] == changes
+    assert series["ft.updates"].iloc[-1] == changes
+    # load_result gives the same typed frame back; the CSV has one column per output
+    back = robocosim.load_result(out)["run"]
+    pd.testing.assert_frame_equal(back.timeseries, series)
+    assert pd.read_csv(out / "run" / "timeseries.csv").shape == (len(series), len(series.columns) + 1)
+
+
+def test_parameters_of_every_type_are_set(tmp_path):
+    result = robocosim.run(scenario(tmp_path, 'parameters = { offset = 5, invert = false, label = "hi" }'),
+                           out=tmp_path / "out")["run"]
+    series = result.timeseries
+    np.testing.assert_array_equal(series["ft.y_int"].to_numpy(dtype=int),
+                                  series["ball.bounces"].to_numpy(dtype=int) + 5)
+    np.testing.assert_array_equal(series["ft.y_bool"].to_numpy(dtype=bool), series["ball.resting"].to_numpy(dtype=bool))
+    assert result.text_outputs["ft.y_text"] == "hi:world"
+
+
+@pytest.mark.parametrize("connection, message", [
+    ('"ft3.y_bool" = "ft.u_i8"', "type mismatch: ft3.y_bool is Boolean, ft.u_i8 is Integer"),
+    ('"ball.v" = "ft3.u_int"', "type mismatch: ball.v is Real, ft3.u_int is Integer"),
+    ('"ft3.y_mode" = "ft.u_u16"', "type mismatch: ft3.y_mode is Enumeration, ft.u_u16 is Integer"),
+    ('"ft.y_text" = "ft3.u_text"', "String variables cannot be connected"),
+])
+def test_a_type_mismatch_in_a_connection_is_one_line_before_running(tmp_path, capsys, connection, message):
+    path = scenario(tmp_path, extra_connections=connection)
+    code = main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert message in err and err.count("\n") == 0
+    assert not (tmp_path / "out").exists()
