@@ -360,8 +360,8 @@ class FmuComponent(BufferedOutputs):
 
         self._set_real, self._get_real, self._do_step = raw("fmi2SetReal"), raw("fmi2GetReal"), raw("fmi2DoStep")
         description = self.cache.get(self.path)[1]
-        self._typed_in = TypedTransfer(self._fmu, description, self.input_names)
-        self._typed_out = TypedTransfer(self._fmu, description, self.output_names)
+        self._typed_in = TypedTransfer(self._fmu, description, self.input_names, self.variables)
+        self._typed_out = TypedTransfer(self._fmu, description, self.output_names, self.variables)
         real_in, real_out = self._typed_in.float_names, self._typed_out.float_names  # Real outputs come first
         n_in, n_out = len(real_in), len(self.output_names)
         self._instance = ctypes.c_void_p(self._fmu.component)

@@ -230,25 +230,28 @@ def read_fmu(path: Path) -> FmuInfo:
     interfaces = tuple(i for i, present in (("cs", description.coSimulation is not None),
                                             ("me", description.modelExchange is not None)) if present)
     variables: dict[str, VariableSpec] = {}
+    by_reference = {v.valueReference: v for v in description.modelVariables}
     for v in description.modelVariables:
         if v.causality not in ("input", "output", "parameter"):
             continue
-        if getattr(v, "dimensions", None):
-            raise ConfigurationError(
-                f"{path}: variable {v.name} is an array; robocosim connects and sets scalar variables only")
         family = _TYPE_FAMILY.get(v.type, v.type)
-        start: Any = v.start
-        if start is not None:
-            if family == "Real":
-                start = float(start)
-            elif family in ("Integer", "Enumeration"):
-                start = int(start)
-            elif family == "Boolean":
-                start = start in (True, "true", "1", 1)
+        unit = v.unit or (v.declaredType.unit if v.declaredType is not None else "") or ""
+        if getattr(v, "dimensions", None):  # an FMI 3.0 array: one variable per element
+            shape = array_shape(v, by_reference, path)
+            starts = str(v.start).split() if v.start is not None else []
+            count = int(np.prod(shape))
+            if starts and len(starts) not in (1, count):
+                raise ConfigurationError(f"{path}: array {v.name} has {count} elements but {len(starts)} start values")
+            for index, element in enumerate(element_names(v.name, shape)):
+                text = (starts[index] if len(starts) == count else starts[0]) if starts else None
+                variables[element] = VariableSpec(
+                    name=element, value_reference=v.valueReference, type=family, causality=v.causality,
+                    variability=v.variability or "continuous", start=_start_value(text, family), unit=unit,
+                    description=v.description or "", role=v.causality, owner=v.name, index=index)
+            continue
         variables[v.name] = VariableSpec(
             name=v.name, value_reference=v.valueReference, type=family, causality=v.causality,
-            variability=v.variability or "continuous", start=start,
-            unit=v.unit or (v.declaredType.unit if v.declaredType is not None else "") or "",
+            variability=v.variability or "continuous", start=_start_value(v.start, family), unit=unit,
             description=v.description or "", role=v.causality, owner=v.name, index=0)
     inputs = {v for v in description.modelVariables if v.causality == "input"}
     # an output that is a continuous state is set by the integrator, never by an input
@@ -265,6 +268,41 @@ def read_fmu(path: Path) -> FmuInfo:
     return FmuInfo(path=path, fmi_version=version, interfaces=interfaces, variables=variables,
                    feedthrough=feedthrough, continuous_states=description.numberOfContinuousStates,
                    event_indicators=description.numberOfEventIndicators, clocks=clocks)
+
+
+def _start_value(start: Any, family: str) -> Any:
+    if start is None:
+        return None
+    if family in ("Real", "Float32"):
+        return float(start)
+    if family in ("Integer", "Enumeration"):
+        return int(start)
+    if family == "Boolean":
+        return start in (True, "true", "1", 1)
+    return start
+
+
+def array_shape(variable: Any, by_reference: Mapping[int, Any], path: Path | str = "") -> tuple[int, ...]:
+    """The dimensions of an FMI 3.0 array variable: each ``<Dimension start>``, or the start
+    value of the structural parameter its ``valueReference`` names (read, never set: the
+    master does not enter Configuration Mode)."""
+    shape = []
+    for dimension in variable.dimensions:
+        if dimension.start is not None:
+            shape.append(int(dimension.start))
+            continue
+        parameter = by_reference.get(dimension.valueReference)
+        if parameter is None or parameter.start is None:
+            raise ConfigurationError(f"{path}: the size of array {variable.name} is given by value reference "
+                                     f"{dimension.valueReference}, which has no start value")
+        shape.append(int(parameter.start))
+    return tuple(shape)
+
+
+def element_names(name: str, shape: Sequence[int]) -> list[str]:
+    """Element names of an array in the standard's row-major order, indices from 1:
+    ``y[1]``, ``y[2]``; ``A[1,1]``, ``A[1,2]``, ``A[2,1]``, ..."""
+    return [f"{name}[{','.join(str(i + 1) for i in index)}]" for index in np.ndindex(*shape)]
 
 
 def check_model_exchange(info: FmuInfo, label: str) -> None:
@@ -362,10 +400,17 @@ class _Fmi3Component(BufferedOutputs):
                    "Int64": self._fmu.setInt64, "UInt64": self._fmu.setUInt64, "Enumeration": self._fmu.setInt64,
                    "Boolean": self._fmu.setBoolean, "String": self._fmu.setString}
         grouped: dict[str, tuple[list[int], list[Any]]] = {}
+        arrays: dict[str, list[Any]] = {}  # an array parameter is set whole: its start values, then the given ones
         for name, value in self.parameters.items():
+            spec = self.variables[name]
+            if name not in types:  # an element of an FMI 3.0 array
+                elements = arrays.setdefault(spec.owner, [s.start for s in self.variables.values()
+                                                          if s.owner == spec.owner])
+                elements[spec.index] = value
+                continue
             kind = types[name]
             refs, values = grouped.setdefault(kind, ([], []))
-            refs.append(self.variables[name].value_reference)
+            refs.append(spec.value_reference)
             if kind.startswith("Float"):
                 value = float(value)
             elif kind == "Boolean":
@@ -379,6 +424,13 @@ class _Fmi3Component(BufferedOutputs):
             if kind not in setters:
                 raise ConfigurationError(f"{self.name}: cannot set {kind} parameters")
             self._guard(f"setting {kind} parameters", setters[kind], refs, values)
+        for owner, elements in arrays.items():
+            kind = types[owner]
+            if kind not in setters:
+                raise ConfigurationError(f"{self.name}: cannot set {kind} parameters")
+            convert = float if kind.startswith("Float") else bool if kind == "Boolean" else int
+            reference = next(s.value_reference for s in self.variables.values() if s.owner == owner)
+            self._guard(f"setting array {owner}", setters[kind], [reference], [convert(v) for v in elements])
 
     def _prepare_transfer(self) -> None:
         from fmpy.fmi3 import fmi3Float64, fmi3ValueReference
@@ -402,8 +454,8 @@ class _Fmi3Component(BufferedOutputs):
         from cosim.engine.typed import TypedTransfer
 
         description = self.cache.get(self.path)[1]
-        self._typed_in = TypedTransfer(self._fmu, description, self.input_names)
-        self._typed_out = TypedTransfer(self._fmu, description, self.output_names)
+        self._typed_in = TypedTransfer(self._fmu, description, self.input_names, self.variables)
+        self._typed_out = TypedTransfer(self._fmu, description, self.output_names, self.variables)
 
     def _real_inputs(self, values: np.ndarray) -> np.ndarray:
         """Set the typed inputs of ``values``; return its Float64 part."""
@@ -520,6 +572,17 @@ class Fmi3CoSimulationComponent(_Fmi3Component):
             raise self._failed("fmi3DoStep", "the FMU requested termination", t)
 
 
+def _continuous_states(description: Any, path: Path) -> int:
+    """The number of continuous states an FMI 3.0 modelDescription declares (an array
+    derivative counts its elements)."""
+    by_reference = {v.valueReference: v for v in description.modelVariables}
+    count = 0
+    for unknown in description.derivatives:
+        variable = unknown.variable
+        count += int(np.prod(array_shape(variable, by_reference, path))) if variable.dimensions else 1
+    return count
+
+
 class _NoInput:
     """The ``input`` fmpy's CVodeSolver applies in its root function: the master holds the
     inputs over the interval, so there is nothing to apply."""
@@ -591,11 +654,12 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         self._needs_completed_step = bool(description.modelExchange.needsCompletedIntegratorStep)
         self._enter_event, self._terminate = fmi3Boolean(), fmi3Boolean()
         self._completed_flags = (ctypes.byref(self._enter_event), ctypes.byref(self._terminate))
-        nx = description.numberOfContinuousStates
+        nx = _continuous_states(description, self.path)
         reported = self._guard("fmi3GetNumberOfContinuousStates", fmu.getNumberOfContinuousStates)
         if reported != nx:
             raise SimulationError(f"{self.name}: the FMU reports {reported} continuous states, "
                                   f"its modelDescription.xml {nx}")
+        self._nx = nx
         self._fmu_time = math.nan
         self._set_time(start_time)  # pythonfmu3 FMUs do not learn the start time otherwise
         self._begin_integration(description, start_time)
@@ -605,8 +669,7 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         ``start_time``: buffers, the event iteration, Continuous-Time Mode, states, nominals,
         event indicators, inputs and outputs, CVODE."""
         fmu = self._fmu
-        nx = description.numberOfContinuousStates
-        self._nx = nx
+        nx = self._nx
         self._nz = description.numberOfEventIndicators
         self._z_buf = (ctypes.c_double * max(self._nz, 1))()
         self._z_view = np.ctypeslib.as_array(self._z_buf)[: self._nz]

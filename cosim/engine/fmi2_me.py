@@ -98,6 +98,7 @@ class Fmi2ModelExchangeComponent(Fmi3ModelExchangeComponent):
         self._completed_flags = (ctypes.byref(self._enter_event), ctypes.byref(self._terminate))
         self._fmu_time = math.nan
         self._set_time(start_time)
+        self._nx = description.numberOfContinuousStates
         self._begin_integration(description, start_time)
 
     def _discrete_update(self) -> tuple[bool, bool, bool, bool, bool, float]:

@@ -55,59 +55,97 @@ class TypedTransfer:
         The instantiated FMU.
     description : fmpy ModelDescription
     names : sequence of str
-        The variables, in the vector's order.
+        The variables, in the vector's order: scalars, or elements of FMI 3.0 arrays
+        (``"A[1,2]"``, :func:`cosim.fmi3_components.read_fmu` names them).
+    variables : dict of str to VariableSpec
+        The component's variables (an array element: the array's value reference, its
+        ``owner`` and its row-major ``index``).
 
     Attributes
     ----------
     float_names : list of str
-        The Float64 (FMI 2.0: Real) variables, for the caller's fast path, in order.
+        The scalar Float64 (FMI 2.0: Real) variables, for the caller's fast path, in order.
     float_positions : numpy.ndarray or None
-        Their positions in the vector; None when every variable is Float64 (the vector is
-        theirs as it is).
+        Their positions in the vector; None when every variable is a scalar Float64 (the
+        vector is theirs as it is).
     """
 
-    def __init__(self, fmu: Any, description: Any, names: Sequence[str]) -> None:
-        variables = {v.name: v for v in description.modelVariables}
+    def __init__(self, fmu: Any, description: Any, names: Sequence[str], variables: dict[str, Any]) -> None:
+        declared = {v.name: v for v in description.modelVariables}
         version = "2.0" if description.fmiVersion == "2.0" else "3.0"
+        sizes: dict[str, int] = {}
+        for spec in variables.values():
+            sizes[spec.owner] = sizes.get(spec.owner, 0) + 1
         self.float_names: list[str] = []
         float_positions: list[int] = []
-        groups: dict[str, tuple[str, list[int], list[int]]] = {}
+        # call -> value reference -> [array size, [(element index, vector position)]]
+        groups: dict[str, dict[int, list[Any]]] = {}
         for position, name in enumerate(names):
-            variable = variables[name]
-            if variable.type in ("Real", "Float64"):
+            spec = variables[name]
+            variable = declared.get(name) or declared[spec.owner]  # a scalar, or the array holding it
+            array = bool(getattr(variable, "dimensions", None))
+            if variable.type in ("Real", "Float64") and not array:
                 self.float_names.append(name)
                 float_positions.append(position)
                 continue
             call = _call_name(variable.type, version)
-            _, refs, positions = groups.setdefault(call, (variable.type, [], []))
-            refs.append(variable.valueReference)
-            positions.append(position)
+            item = groups.setdefault(call, {}).setdefault(spec.value_reference, [sizes[spec.owner] if array else 1, []])
+            item[1].append((spec.index if array else 0, position))
         self.float_positions = None if len(self.float_names) == len(names) else np.array(float_positions, dtype=int)
-        self._groups = [(getattr(fmu, f"get{call}"), getattr(fmu, f"set{call}"), _converter(call),
-                         np.array(refs, dtype=np.int64), np.array(positions, dtype=int))
-                        for call, (_, refs, positions) in groups.items()]
+        self._groups = [_Group(getattr(fmu, f"get{call}"), getattr(fmu, f"set{call}"), _converter(call),
+                               version == "3.0", items) for call, items in groups.items()]
 
     @property
     def typed(self) -> bool:
-        """Whether any variable is not Float64."""
+        """Whether any variable is not a scalar Float64."""
         return bool(self._groups)
 
     def read_into(self, vector: np.ndarray) -> None:
-        """Get the non-Float64 variables into their positions of ``vector``."""
-        for get, _, _, refs, positions in self._groups:
-            vector[positions] = np.asarray(get(refs.tolist()), dtype=float)
+        """Get the variables other than scalar Float64 into their positions of ``vector``."""
+        for group in self._groups:
+            vector[group.positions] = group.get_all()[group.flat]
 
     def write_from(self, vector: np.ndarray, only: np.ndarray | None = None) -> None:
-        """Set the non-Float64 variables from their positions of ``vector`` (Booleans:
-        nonzero is true; integers rounded); with ``only`` (a boolean mask over the
-        positions), those it marks."""
-        for _, put, convert, refs, positions in self._groups:
-            if only is not None:
-                chosen = only[positions]
-                refs, positions = refs[chosen], positions[chosen]
-                if not len(positions):
-                    continue
-            put(refs.tolist(), [convert(v) for v in vector[positions]])
+        """Set the variables other than scalar Float64 from their positions of ``vector``
+        (Booleans: nonzero is true; integers rounded; an array whole, its elements not in
+        the vector kept as they are); with ``only`` (a boolean mask over the positions),
+        the variables it marks."""
+        for group in self._groups:
+            group.put_from(vector, only)
+
+
+class _Group:
+    """The variables of one getter/setter pair (``getInt32``/``setInt32``), scalars and arrays."""
+
+    def __init__(self, get: Any, put: Any, convert: Any, sized: bool, items: dict[int, list[Any]]) -> None:
+        self.get, self.put, self.convert, self.sized = get, put, convert, sized
+        self.refs = list(items)
+        self.sizes = [size for size, _ in items.values()]
+        starts = np.cumsum([0] + self.sizes[:-1])
+        self.flat = np.array([start + k for start, (_, elements) in zip(starts, items.values()) for k, _ in elements],
+                             dtype=int)
+        self.positions = np.array([p for _, elements in items.values() for _, p in elements], dtype=int)
+        self.complete = len(self.flat) == sum(self.sizes)
+        self.item_of = np.repeat(np.arange(len(self.refs)), [len(elements) for _, elements in items.values()])
+        self.starts = starts
+
+    def get_all(self, refs: list[int] | None = None, total: int | None = None) -> np.ndarray:
+        refs = self.refs if refs is None else refs
+        total = sum(self.sizes) if total is None else total
+        values = self.get(refs, total) if self.sized else self.get(refs)
+        return np.asarray(values, dtype=float)
+
+    def put_from(self, vector: np.ndarray, only: np.ndarray | None) -> None:
+        chosen = np.arange(len(self.refs))
+        if only is not None:
+            chosen = np.unique(self.item_of[only[self.positions]])
+            if not len(chosen):
+                return
+        flat = self.get_all() if not self.complete else np.empty(sum(self.sizes))
+        flat[self.flat] = vector[self.positions]
+        refs = [self.refs[i] for i in chosen]
+        values = np.concatenate([flat[self.starts[i]: self.starts[i] + self.sizes[i]] for i in chosen])
+        self.put(refs, [self.convert(v) for v in values])
 
 
 def _converter(call: str) -> Any:

@@ -41,6 +41,8 @@ class Variable:
     fmi3_type: str | None = None
     declared_type: str | None = None  # an Enumeration's type (ModelSpec.enumerations)
     depends_on: int | None = None  # an output's one input (value reference); default none
+    dimensions: tuple = ()  # FMI 3.0 arrays: sizes (int) or structural parameters' value references ("vr")
+    dependencies: str | None = None  # an output's dependencies as written (overrides depends_on)
 
 
 def _ball() -> list[Variable]:
@@ -111,6 +113,21 @@ def _feedthrough() -> list[Variable]:
     ]
 
 
+def _state_space() -> list[Variable]:
+    n = ("25",)
+    return [
+        Variable("x", 1, causality="output", initial="exact", start="0 0", dimensions=n),
+        Variable("der(x)", 3, derivative_of=1, dimensions=n),
+        Variable("A", 5, causality="parameter", variability="tunable", start="-1 0 0 -1", dimensions=(2, 2)),
+        Variable("B", 9, causality="parameter", variability="tunable", start="1 0 0 1", dimensions=(2, 2)),
+        Variable("C", 13, causality="parameter", variability="tunable", start="1 0 0 1", dimensions=(2, 2)),
+        Variable("D", 17, causality="parameter", variability="tunable", start="0 0 0 0", dimensions=(2, 2)),
+        Variable("u", 21, causality="input", start="1 2", dimensions=n),
+        Variable("y", 23, causality="output", dimensions=n, dependencies="1 21"),
+        Variable("n", 25, "Integer", "structuralParameter", "fixed", start=2, fmi3_type="UInt64"),
+    ]
+
+
 @dataclass(frozen=True)
 class ModelSpec:
     """A test model: its C file, variables and event indicators (value references of the
@@ -121,6 +138,7 @@ class ModelSpec:
     variables: tuple[Variable, ...]
     indicators: tuple[int, ...] = ()
     enumerations: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    fmi_versions: tuple[int, ...] = (2, 3)
 
 
 MODELS: dict[str, ModelSpec] = {
@@ -129,6 +147,7 @@ MODELS: dict[str, ModelSpec] = {
     "two_indicators": ModelSpec("two_indicators.c", tuple(_two_indicators()), indicators=(13, 14)),
     "feedthrough": ModelSpec("feedthrough.c", tuple(_feedthrough()),
                              enumerations=(("Mode", ("off", "slow", "fast")),)),
+    "state_space": ModelSpec("state_space.c", tuple(_state_space()), fmi_versions=(3,)),
 }
 
 
@@ -214,11 +233,15 @@ def _fmi3_description(name: str, spec: ModelSpec) -> str:
             attributes += f' derivative="{v.derivative_of}"'
         if kind == "String" and v.start is not None:  # FMI 3.0: a String's start is an element
             lines.append(f'    <String {attributes}><Start value={quoteattr(str(v.start))}/></String>')
+        elif v.dimensions:
+            sizes = "".join(f'<Dimension valueReference="{d}"/>' if isinstance(d, str) else f'<Dimension start="{d}"/>'
+                            for d in v.dimensions)
+            lines.append(f"    <{kind} {attributes}>{sizes}</{kind}>")
         else:
             lines.append(f"    <{kind} {attributes}/>")
     lines.append("  </ModelVariables>")
     lines.append("  <ModelStructure>")
-    lines += [f'    <Output valueReference="{v.vr}" dependencies="{v.depends_on or ""}"/>'
+    lines += [f'    <Output valueReference="{v.vr}" dependencies="{v.dependencies or v.depends_on or ""}"/>'
               for v in spec.variables if v.causality == "output"]
     lines += [f'    <ContinuousStateDerivative valueReference="{v.vr}"/>' for v in spec.variables
               if v.derivative_of is not None]
@@ -251,8 +274,8 @@ def c_fmu(name: str, fmi_version: int = 2) -> Path:
     """The ``.fmu`` of test model ``name`` (a key of :data:`MODELS`) for FMI ``fmi_version``
     (2 or 3), compiled and packaged on first use in this process."""
     spec = MODELS[name]
-    if fmi_version not in (2, 3):
-        raise ValueError(f"fmi_version must be 2 or 3, got {fmi_version!r}")
+    if fmi_version not in spec.fmi_versions:
+        raise ValueError(f"{name} is built for FMI {' and '.join(map(str, spec.fmi_versions))}, not {fmi_version!r}")
     root = _build_dir() / f"{name}-fmi{fmi_version}"
     platform = "linux64" if fmi_version == 2 else "x86_64-linux"
     binaries = root / "binaries" / platform

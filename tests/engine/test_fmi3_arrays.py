@@ -1,0 +1,82 @@
+"""FMI 3.0 arrays: our C state-space FMU (x' = A x + B u, y = C x + D u, 2 x 2 matrices,
+the size from a structural parameter), recorded element by element, set from TOML matrices,
+connected whole; against the matrix exponential of the sampled (zero-order-hold) system."""
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+import robocosim
+from cosim.cli import main
+from cosim.fmi3_components import read_fmu
+from helpers.c_fmus import c_fmu
+
+STEP, STOP = 0.01, 1.0
+A1 = np.array([[-1.0, 0.5], [0.0, -2.0]])  # not symmetric: a transposed A gives other numbers
+
+
+def zoh(a, b, c, h):
+    """The exact sampled system over one step with the input held: x+ = F x + G u, y = C x."""
+    f = expm(a * h)
+    g = np.linalg.solve(a, (f - np.eye(len(a))) @ b)
+    return f, g, c
+
+
+def test_array_elements_are_named_row_major_from_1_with_their_start_values():
+    variables = read_fmu(c_fmu("state_space", 3)).variables
+    names = [n for n in variables if n.startswith(("A[", "u[", "y["))]
+    assert names == ["A[1,1]", "A[1,2]", "A[2,1]", "A[2,2]", "u[1]", "u[2]", "y[1]", "y[2]"]
+    assert [variables[n].start for n in names[:6]] == [-1.0, 0.0, 0.0, -1.0, 1.0, 2.0]
+    assert [variables[n].index for n in names[:4]] == [0, 1, 2, 3]
+    assert "n" not in variables  # the structural parameter is read, not offered
+
+
+def test_a_cascade_of_two_state_space_models_matches_the_matrix_exponential(tmp_path):
+    path = c_fmu("state_space", 3)
+    scenario = tmp_path / "ss.toml"
+    scenario.write_text(f'''
+[experiment]
+step = {STEP}
+stop_time = {STOP}
+substeps = 20
+[components.ss1]
+fmu = "{path}"
+interface = "me"
+parameters = {{ A = [[-1.0, 0.5], [0.0, -2.0]] }}
+[components.ss2]
+fmu = "{path}"
+interface = "me"
+parameters = {{ C = [[0.0, 1.0], [1.0, 0.0]] }}
+[connections]
+"ss1.y" = "ss2.u"
+''')
+    out = tmp_path / "out"
+    result = robocosim.run(scenario, out=out)["run"]
+    series = result.timeseries
+    assert [c for c in series.columns if c.startswith("ss1.")] == ["ss1.x[1]", "ss1.x[2]", "ss1.y[1]", "ss1.y[2]"]
+    # truth: ss1 from x0 = 0 with its inputs at their start values u = [1, 2]; ss2 (A = -I, B = I, C swapped) sampled:
+    # its input over [t_k, t_k + h) is ss1's output at t_k (Gauss-Seidel, one component feeding the next)
+    f1, g1, c1 = zoh(A1, np.eye(2), np.eye(2), STEP)
+    f2, g2, c2 = zoh(-np.eye(2), np.eye(2), np.array([[0.0, 1.0], [1.0, 0.0]]), STEP)
+    x1, x2 = np.zeros(2), np.zeros(2)
+    expected = []
+    for _ in range(len(series)):
+        y1 = c1 @ x1
+        expected.append(np.concatenate([x1, y1, x2, c2 @ x2]))
+        x1, x2 = f1 @ x1 + g1 @ np.array([1.0, 2.0]), f2 @ x2 + g2 @ y1
+    np.testing.assert_allclose(series.to_numpy(dtype=float), np.array(expected), rtol=0, atol=1e-10)
+    back = robocosim.load_result(out)["run"]
+    assert back.timeseries.equals(series)
+
+
+@pytest.mark.parametrize("parameters, message", [
+    ("{ A = [1.0, 2.0, 3.0] }", "ss.A has 4 elements, got 3 values"),
+    ("{ A = [1.0, 2.0, 3.0, 4.0] }", "ss.A is a matrix, got a 1-d array"),
+    ("{ n = 3 }", "has no parameter 'n'"),
+])
+def test_an_array_of_the_wrong_shape_is_one_line_before_running(tmp_path, capsys, parameters, message):
+    scenario = tmp_path / "ss.toml"
+    scenario.write_text(f'[experiment]\nstep = {STEP}\nstop_time = {STOP}\n[components.ss]\n'
+                        f'fmu = "{c_fmu("state_space", 3)}"\ninterface = "me"\nparameters = {parameters}\n')
+    code = main(["run", str(scenario), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and message in err and err.count("\n") == 0
