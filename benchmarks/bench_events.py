@@ -37,10 +37,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
-from helpers.c_fmus import c_fmu  # noqa: E402  (the tests' compile-and-package helper)
+from helpers.c_fmus import c_fmu
 
-from cosim.master import simulate  # noqa: E402
-from cosim.scenario import load_scenario  # noqa: E402
+from cosim.engine.master import simulate
+from cosim.study.scenario import load_scenario
 
 STEP, STOP = 0.01, 3.0
 G, H0, E = 9.81, 1.0, 0.7
@@ -81,11 +81,13 @@ def fmpy_variant(path: Path, tolerance: float, stop: float = STOP):
 
 def derivative_calls(path: Path, solver: str, tolerance: float) -> float:
     """Derivative evaluations per communication step of robocosim's component."""
-    from cosim.components import FmuCache
-    from cosim.fmi3_components import SolverSettings, fmi3_component, read_fmu
+    from cosim.engine.components import FmuCache
+    from cosim.engine.fmu_info import read_fmu
+    from cosim.engine.master import fmu_component
+    from cosim.engine.settings import SolverSettings
 
     cache = FmuCache()
-    component = fmi3_component("ball", read_fmu(path).variables, path, {}, cache, "me",
+    component = fmu_component("ball", read_fmu(path).variables, path, {}, cache, "me",
                                SolverSettings(solver=solver, rtol=tolerance, atol=tolerance))
     try:
         component.start(0.0, STOP)

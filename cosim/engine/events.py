@@ -21,16 +21,15 @@ the integrator finds the same crossing again.
 """
 from __future__ import annotations
 
-import math
 from collections import deque
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 
-from cosim.errors import SimulationError
+from cosim.core.errors import SimulationError
 
-__all__ = ["LOCATION_TOLERANCE", "Crossing", "crossed", "locate_crossing", "EventStorm"]
+__all__ = ["LOCATION_TOLERANCE", "Crossing", "EventStorm", "crossed", "locate_crossing"]
 
 LOCATION_TOLERANCE = 1e-12
 """Width (s) of the bracket a located crossing lies in: [before, time]."""

@@ -1,7 +1,7 @@
 """The master's component for an FMI 2.0 model-exchange FMU.
 
 :class:`Fmi2ModelExchangeComponent` is the FMI 3.0 model-exchange component
-(:class:`cosim.fmi3_components.Fmi3ModelExchangeComponent`) with the FMI 2.0 calls: the
+(:class:`cosim.engine.fmi3.Fmi3ModelExchangeComponent`) with the FMI 2.0 calls: the
 integration (RK4 or CVODE), time, step and state events, the event iteration and the
 event-storm guard are that class's, unchanged. What differs is the FMI 2.0 sequence
 (FMI 2.0 section 3.1, figure 6):
@@ -26,9 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from cosim.components import _log_router
-from cosim.errors import ConfigurationError, SimulationError
-from cosim.fmi3_components import Fmi3ModelExchangeComponent
+from cosim.core.errors import ConfigurationError, SimulationError
+from cosim.engine.components import log_router
+from cosim.engine.fmi3 import Fmi3ModelExchangeComponent
 
 __all__ = ["Fmi2ModelExchangeComponent"]
 
@@ -39,7 +39,7 @@ class Fmi2ModelExchangeComponent(Fmi3ModelExchangeComponent):
     Parameters
     ----------
     name, variables, path, parameters, cache, feedthrough, solver
-        As for :class:`cosim.fmi3_components.Fmi3ModelExchangeComponent`.
+        As for :class:`cosim.engine.fmi3.Fmi3ModelExchangeComponent`.
 
     Attributes
     ----------
@@ -69,7 +69,7 @@ class Fmi2ModelExchangeComponent(Fmi3ModelExchangeComponent):
         unzipped, description = self._description()
         self._fmu = FMU2Model(guid=description.guid, unzipDirectory=unzipped,
                               modelIdentifier=description.modelExchange.modelIdentifier, instanceName=self.name)
-        router = _log_router()
+        router = log_router()
         router.messages[self.name] = []
         self.messages = router.messages[self.name]  # the FMI 2.0 logger files them by instance name
         try:

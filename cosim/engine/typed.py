@@ -16,15 +16,16 @@ integers of any width with each other, Enumeration with Enumeration, Boolean wit
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-__all__ = ["ROW_TYPES", "PANDAS_DTYPES", "connection_kind", "typed_frame", "TypedTransfer"]
+__all__ = ["PANDAS_DTYPES", "ROW_TYPES", "TypedTransfer", "connection_kind", "typed_frame"]
 
 ROW_TYPES = ("Real", "Float32", "Integer", "Enumeration", "Boolean")
-"""Variable types (the FMI 2.0 vocabulary of :class:`cosim.fmu_slave.VariableSpec`; FMI 3.0
-types as :func:`cosim.fmi3_components.read_fmu` maps them) carried in the master's row."""
+"""Variable types (the FMI 2.0 vocabulary of :class:`cosim.adapter.layout.VariableSpec`; FMI 3.0
+types as :func:`cosim.engine.fmu_info.read_fmu` maps them) carried in the master's row."""
 
 PANDAS_DTYPES = {"Integer": "Int64", "Enumeration": "category", "Boolean": "boolean"}
 """The pandas dtype a recorded column of each non-float type gets (Real, Float32: float64)."""
@@ -56,7 +57,7 @@ class TypedTransfer:
     description : fmpy ModelDescription
     names : sequence of str
         The variables, in the vector's order: scalars, or elements of FMI 3.0 arrays
-        (``"A[1,2]"``, :func:`cosim.fmi3_components.read_fmu` names them).
+        (``"A[1,2]"``, :func:`cosim.engine.fmu_info.read_fmu` names them).
     variables : dict of str to VariableSpec
         The component's variables (an array element: the array's value reference, its
         ``owner`` and its row-major ``index``).
@@ -154,7 +155,7 @@ def _converter(call: str) -> Any:
         return lambda v: bool(v != 0)
     if call.startswith("Float"):
         return float
-    return lambda v: int(round(v))
+    return lambda v: round(v)
 
 
 def typed_frame(frame: Any, types: dict[str, str]) -> Any:

@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
+from cosim.core.errors import SimulationError
 from cosim.engine.events import LOCATION_TOLERANCE, EventStorm, crossed, locate_crossing
-from cosim.errors import SimulationError
 
 
 def _locate(function, start, end, **kwargs):

@@ -3,12 +3,12 @@ the size from a structural parameter), recorded element by element, set from TOM
 connected whole; against the matrix exponential of the sampled (zero-order-hold) system."""
 import numpy as np
 import pytest
+from helpers.c_fmus import c_fmu
 from scipy.linalg import expm
 
 import robocosim
 from cosim.cli import main
-from cosim.fmi3_components import read_fmu
-from helpers.c_fmus import c_fmu
+from cosim.engine.fmu_info import read_fmu
 
 STEP, STOP = 0.01, 1.0
 A1 = np.array([[-1.0, 0.5], [0.0, -2.0]])  # not symmetric: a transposed A gives other numbers

@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
+from helpers.c_fmus import c_fmu
 
 import robocosim
 from cosim.cli import main
-from cosim.errors import SimulationError
-from helpers.c_fmus import c_fmu
+from cosim.core.errors import SimulationError
 
 G, H0, E, V_MIN = 9.81, 1.0, 0.7, 0.1
 STEP, STOP = 0.01, 3.0

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from helpers.c_fmus import c_fmu
 
 import robocosim
 from cosim.cli import main
-from helpers.c_fmus import c_fmu
 
 G, H0, E, V_MIN = 9.81, 1.0, 0.7, 0.1
 STEP, STOP = 0.01, 3.0

@@ -2,12 +2,13 @@
 import zipfile
 
 import numpy as np
+from helpers.c_fmus import c_fmu
 from lxml import etree
 
-from cosim.master import simulate
-from cosim.ssp import NSMAP, SSD_FILE, read_ssp, write_ssp
-from cosim.system import system_from_dict
-from helpers.c_fmus import c_fmu
+from cosim.engine.master import simulate
+from cosim.io.ssp import read_ssp, write_ssp
+from cosim.io.ssp.common import NSMAP, SSD_FILE
+from cosim.io.system_file import system_from_dict
 
 
 def _ball_system(interface):
