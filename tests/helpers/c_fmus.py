@@ -2,7 +2,7 @@
 
 Each model is one version-neutral C file in ``tests/engine/fmus/`` (``model.h`` says what it
 defines); ``fmi2_shell.c`` or ``fmi3_shell.c`` (+ ``fmi3_stubs.c``) turn it into an FMI
-model-exchange FMU, compiled against the FMI headers fmpy ships (``fmpy/c-code``) with gcc,
+model-exchange FMU (FMI 2.0: co-simulation too for the stateless models that ask for it), compiled against the FMI headers fmpy ships (``fmpy/c-code``) with gcc,
 or ``python -m ziglang cc`` where there is no gcc. The variables are listed here, once, and
 written into either version's modelDescription.xml.
 
@@ -139,6 +139,18 @@ class ModelSpec:
     indicators: tuple[int, ...] = ()
     enumerations: tuple[tuple[str, tuple[str, ...]], ...] = ()
     fmi_versions: tuple[int, ...] = (2, 3)
+    fmi2_interfaces: tuple[str, ...] = ("me",)  # "cs" too: a stateless model's fmi2DoStep moves the time
+
+
+def _ticker() -> list[Variable]:
+    return [
+        Variable("count", 1, "Integer", "output", "discrete"),
+        Variable("odd", 2, "Boolean", "output", "discrete"),
+        Variable("level", 3, "Real", "output", "continuous"),
+        Variable("mode", 4, "Enumeration", "output", "discrete", declared_type="Mode"),
+        Variable("label", 5, "String", "output", "discrete"),
+        Variable("period", 6, "Real", "parameter", "fixed", start=0.1),
+    ]
 
 
 MODELS: dict[str, ModelSpec] = {
@@ -146,7 +158,9 @@ MODELS: dict[str, ModelSpec] = {
     "stair": ModelSpec("stair.c", tuple(_stair())),
     "two_indicators": ModelSpec("two_indicators.c", tuple(_two_indicators()), indicators=(13, 14)),
     "feedthrough": ModelSpec("feedthrough.c", tuple(_feedthrough()),
-                             enumerations=(("Mode", ("off", "slow", "fast")),)),
+                             enumerations=(("Mode", ("off", "slow", "fast")),), fmi2_interfaces=("me", "cs")),
+    "ticker": ModelSpec("ticker.c", tuple(_ticker()), enumerations=(("Mode", ("off", "slow", "fast")),),
+                        fmi_versions=(2,), fmi2_interfaces=("cs",)),
     "state_space": ModelSpec("state_space.c", tuple(_state_space()), fmi_versions=(3,)),
 }
 
@@ -163,8 +177,11 @@ def _fmi2_description(name: str, spec: ModelSpec) -> str:
         '<?xml version="1.0" encoding="UTF-8"?>',
         f'<fmiModelDescription fmiVersion="2.0" modelName="{name}" guid="{{robocosim-test-{name}}}" '
         f'generationTool="robocosim tests (C)" numberOfEventIndicators="{len(spec.indicators)}">',
-        f'  <ModelExchange modelIdentifier="{name}"/>',
     ]
+    if "me" in spec.fmi2_interfaces:
+        lines.append(f'  <ModelExchange modelIdentifier="{name}"/>')
+    if "cs" in spec.fmi2_interfaces:
+        lines.append(f'  <CoSimulation modelIdentifier="{name}" canHandleVariableCommunicationStepSize="true"/>')
     if spec.enumerations:
         lines.append("  <TypeDefinitions>")
         for type_name, items in spec.enumerations:

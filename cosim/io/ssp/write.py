@@ -39,6 +39,7 @@ class _Variable:
     kind: str  # SSP type: Real | Integer | Boolean | String | Enumeration | Binary
     causality: str
     unit: str
+    enumeration: str | None = None  # an Enumeration's type name (its items: _fmu_interface's third value)
 
 
 def _interfaces_of(path: Path) -> tuple[str, ...]:
@@ -47,8 +48,12 @@ def _interfaces_of(path: Path) -> tuple[str, ...]:
     return interfaces_of(path)
 
 
-def _fmu_interface(path: Path) -> tuple[dict[str, _Variable], dict[str, dict[str, float]]]:
-    """Variables and unit definitions (base-unit attributes) of the FMU at ``path``, any FMI version."""
+def _fmu_interface(path: Path) -> tuple[dict[str, _Variable], dict[str, dict[str, float]],
+                                        dict[str, tuple[tuple[str, int], ...]]]:
+    """Variables, unit definitions (base-unit attributes) and enumeration types (name ->
+    ``(item, value)`` pairs) of the FMU at ``path``, any FMI version. SSP 1.0 has Real,
+    Integer, Boolean, String, Enumeration and Binary only: Float32 and Float64 go out as
+    Real, Int8 .. UInt64 as Integer (:data:`cosim.io.ssp.common.SSP_TYPES`)."""
     from fmpy import read_model_description
 
     try:
@@ -58,7 +63,11 @@ def _fmu_interface(path: Path) -> tuple[dict[str, _Variable], dict[str, dict[str
     variables = {}
     for v in description.modelVariables:
         unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
-        variables[v.name] = _Variable(v.name, SSP_TYPES.get(v.type, v.type), v.causality, unit)
+        kind = SSP_TYPES.get(v.type, v.type)
+        enumeration = v.declaredType.name if kind == "Enumeration" and v.declaredType is not None else None
+        variables[v.name] = _Variable(v.name, kind, v.causality, unit, enumeration)
+    enumerations = {t.name: tuple((item.name, int(item.value)) for item in t.items)
+                    for t in description.typeDefinitions or [] if t.type == "Enumeration"}
     units = {}
     for definition in description.unitDefinitions or []:
         base = definition.baseUnit
@@ -69,7 +78,7 @@ def _fmu_interface(path: Path) -> tuple[dict[str, _Variable], dict[str, dict[str
             if float(getattr(base, k, neutral)) != neutral:
                 attrs[k] = float(getattr(base, k))
         units[definition.name] = attrs
-    return variables, units
+    return variables, units, enumerations
 
 
 def _base_unit_attributes(unit: str, known: Mapping[str, dict[str, float]]) -> dict[str, str] | None:
@@ -166,8 +175,10 @@ def write_ssp(system: SystemDescription, fmu_paths: Mapping[str, Path], path: st
         fmus[component] = Path(fmu)
     resources = _resource_names(fmus)
     connected_inputs: dict[str, set[str]] = {c: set() for c in system.components}
+    connected_outputs: dict[str, set[str]] = {c: set() for c in system.components}
     for connection in system.connections:
         connected_inputs[connection.target[0]].add(connection.target[1])
+        connected_outputs[connection.source[0]].add(connection.source[1])
 
     root = etree.Element(q("ssd", "SystemStructureDescription"), nsmap=NSMAP, attrib={
         "version": "1.0", "name": name, "generationTool": f"robocosim {robocosim_version()}",
@@ -178,8 +189,9 @@ def write_ssp(system: SystemDescription, fmu_paths: Mapping[str, Path], path: st
     unit_definitions: dict[str, dict[str, str] | None] = {}
     ssv_files: dict[str, bytes] = {}
     connector_units: dict[tuple[str, str], str] = {}
+    enumerations: dict[str, tuple[tuple[str, int], ...]] = {}  # ssd:Enumerations, by name
     for component, spec in system.components.items():
-        variables, known_units = _fmu_interface(fmus[component])
+        variables, known_units, known_enumerations = _fmu_interface(fmus[component])
         connector_units.update({(component, v.name): v.unit or "" for v in variables.values()})
         element = etree.SubElement(elements, q("ssd", "Component"), name=component,
                                    source=f"resources/{resources[fmus[component].resolve()]}",
@@ -187,7 +199,10 @@ def write_ssp(system: SystemDescription, fmu_paths: Mapping[str, Path], path: st
         if spec.interface == "me" and "me" in _interfaces_of(fmus[component]):
             element.set("implementation", "ModelExchange")  # else the FMU runs as what it offers
         connectors = [v for v in variables.values()
-                      if (v.causality == "output" and v.kind in ("Real", "Integer", "Boolean"))
+                      # every Real, Integer and Boolean output (for other tools to observe); an
+                      # Enumeration one where it is connected (libcosim cannot parse ssc:Enumeration)
+                      if (v.causality == "output" and (v.kind in ("Real", "Integer", "Boolean")
+                                                       or v.name in connected_outputs[component]))
                       or (v.causality == "input" and v.name in connected_inputs[component])]
         missing = connected_inputs[component] - set(variables)
         if missing:
@@ -197,6 +212,16 @@ def write_ssp(system: SystemDescription, fmu_paths: Mapping[str, Path], path: st
             for v in connectors:
                 connector = etree.SubElement(ssd_connectors, q("ssd", "Connector"), name=v.name, kind=v.causality)
                 type_element = etree.SubElement(connector, q("ssc", v.kind))
+                if v.kind == "Enumeration":
+                    if v.enumeration not in known_enumerations:
+                        raise ConfigurationError(f"{where}: {component}.{v.name} is an Enumeration without "
+                                                 "a type definition in its FMU")
+                    items = known_enumerations[v.enumeration]
+                    type_name = v.enumeration
+                    if enumerations.get(type_name, items) != items:  # another FMU's type of that name
+                        type_name = f"{component}.{v.enumeration}"
+                    enumerations[type_name] = items
+                    type_element.set("name", type_name)
                 if v.kind == "Real" and v.unit:
                     type_element.set("unit", v.unit)
                     if v.unit not in unit_definitions or unit_definitions[v.unit] is None:
@@ -234,6 +259,12 @@ def write_ssp(system: SystemDescription, fmu_paths: Mapping[str, Path], path: st
             if c.transformed:
                 etree.SubElement(element, q("ssc", "LinearTransformation"), factor=xml_double(c.factor),
                                  offset=xml_double(c.offset))
+    if enumerations:
+        ssd_enumerations = etree.SubElement(root, q("ssd", "Enumerations"))
+        for type_name, items in enumerations.items():
+            enumeration = etree.SubElement(ssd_enumerations, q("ssc", "Enumeration"), name=type_name)
+            for item, value in items:
+                etree.SubElement(enumeration, q("ssc", "Item"), name=item, value=str(value))
     defined = {unit: attrs for unit, attrs in unit_definitions.items() if attrs is not None}
     if defined:
         units = etree.SubElement(root, q("ssd", "Units"))

@@ -1,4 +1,6 @@
-/* FMI 2.0 model exchange on top of model.h (robocosim's C test FMUs). */
+/* FMI 2.0 model exchange on top of model.h (robocosim's C test FMUs), and co-simulation for
+ * the stateless models (no continuous states, no event indicators: fmi2DoStep only moves the
+ * time; outputs are computed from inputs, parameters and time when read). */
 #include <stdlib.h>
 #include <string.h>
 #include "fmi2Functions.h"
@@ -28,7 +30,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
                               const fmi2CallbackFunctions *callbacks, fmi2Boolean visible, fmi2Boolean logging) {
     (void)guid; (void)resources; (void)visible; (void)logging;
-    if (type != fmi2ModelExchange) return NULL;
+    if (type == fmi2CoSimulation && (MODEL_NX != 0 || MODEL_NZ != 0)) return NULL;
     Instance *instance = calloc(1, sizeof(Instance));
     instance->callbacks = *callbacks;
     instance->name = name;
@@ -207,4 +209,38 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real nominals[
     (void)c;
     for (size_t k = 0; k < nx; k++) nominals[k] = 1.0;
     return fmi2OK;
+}
+
+/* -- co-simulation (stateless models) ------------------------------------------------------- */
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
+    (void)noSetPrior;
+    INSTANCE->m.time = t + h;
+    model_calculate(&INSTANCE->m);
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) { (void)c; return fmi2Error; }
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    (void)c; (void)vr; (void)n; (void)order; (void)value; return fmi2Error;
+}
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    (void)c; (void)vr; (void)n; (void)order; (void)value; return fmi2Error;
+}
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    (void)c; (void)s; (void)value; return fmi2Discard;
+}
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    (void)c; (void)s; (void)value; return fmi2Discard;
+}
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    (void)c; (void)s; (void)value; return fmi2Discard;
+}
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    (void)c; (void)s; (void)value; return fmi2Discard;
+}
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    (void)c; (void)s; (void)value; return fmi2Discard;
 }
