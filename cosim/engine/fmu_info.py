@@ -93,7 +93,7 @@ def read_fmu(path: Path) -> FmuInfo:
     variables: dict[str, VariableSpec] = {}
     by_reference = {v.valueReference: v for v in description.modelVariables}
     for v in description.modelVariables:
-        if v.causality not in ("input", "output", "parameter"):
+        if v.causality not in ("input", "output", "parameter", "structuralParameter"):
             continue
         family = _TYPE_FAMILY.get(v.type, v.type)
         unit = v.unit or (v.declaredType.unit if v.declaredType is not None else "") or ""

@@ -150,6 +150,12 @@ class SystemDescription:
                     columns[f"{name}.{variable}"] = spec.unit
         return columns
 
+    def output_types(self) -> dict[str, str]:
+        """``"<instance>.<variable>"`` of every output, recorded or not -> its type
+        (``"Real"``, ``"Integer"``, ``"Boolean"``, ``"String"``, ...)."""
+        return {f"{name}.{variable}": spec.type for name in self.components
+                for variable, spec in self.variables(name).items() if spec.causality == "output"}
+
     def schedule(self) -> Any:
         """The master's evaluation order (:func:`cosim.engine.ordering.schedule`); raises on an
         algebraic loop."""
@@ -384,6 +390,16 @@ def _article(word: str) -> str:
     return "an" if word[0] in "aeiou" else "a"
 
 
+def _shape_of(names: list[str]) -> tuple[int, ...] | None:
+    """The shape of an array from its element names (``A[1,1]`` .. ``A[2,3]``: (2, 3)); None
+    if they are not all ``base[i,j,...]``."""
+    try:
+        indices = [tuple(int(i) for i in n[n.index("[") + 1: n.rindex("]")].split(",")) for n in names]
+    except ValueError:
+        return None
+    return tuple(max(column) for column in zip(*indices)) if indices else None
+
+
 def flatten_parameters(instance: str, values: dict[str, Any], variables: dict[str, VariableSpec],
                         where: str, problems: list[str]) -> dict[str, Any]:
     """Expand base-name, vector and matrix values to FMI scalar names."""
@@ -399,6 +415,10 @@ def flatten_parameters(instance: str, values: dict[str, Any], variables: dict[st
     for key, value in values.items():
         if isinstance(value, dict):
             problems.append(f"{where}: {instance}.{key}: a parameter value cannot be a table, got {value!r}")
+        elif key in variables and variables[key].causality == "structuralParameter":
+            problems.append(f"{where}: {instance}.{key} is a structural parameter (it sizes arrays): robocosim "
+                            f"reads it at its start value {variables[key].start!r} and cannot set it "
+                            "(that needs Configuration Mode)")
         elif key in variables and variables[key].causality == "parameter" and not isinstance(value, list):
             flat[key] = value
         elif key in elements:
@@ -417,6 +437,11 @@ def flatten_parameters(instance: str, values: dict[str, Any], variables: dict[st
                 if array.ndim != dimensions:
                     kind = {1: "a vector", 2: "a matrix"}.get(dimensions, f"a {dimensions}-d array")
                     problems.append(f"{where}: {instance}.{key} is {kind}, got a {array.ndim}-d array {value!r}")
+                    continue
+                shape = _shape_of(names)
+                if shape is not None and array.shape != shape:
+                    problems.append(f"{where}: {instance}.{key} is {' x '.join(map(str, shape))}, got "
+                                    f"{' x '.join(map(str, array.shape))} values {value!r}")
                     continue
                 flat.update(zip(names, (v.item() if isinstance(v, np.generic) else v for v in array.ravel())))
             else:

@@ -324,6 +324,22 @@ class Scenario:
         return [name for name in self.cases if name in needed]
 
 
+_NUMERIC = ("Real", "Float32", "Integer", "Enumeration")
+
+
+def _non_numeric(item: Tracking, types: Mapping[str, str], where: str) -> list[str]:
+    """A problem for each signal, reference or control of ``item`` that is a Boolean, String
+    or Binary output (metrics and claims take numbers; a saturation flag may be Boolean)."""
+    problems = []
+    for role, name in (("signal", item.signal), ("reference", item.reference), ("control", item.control)):
+        kinds = {t for c, t in types.items() if name is not None and (c == name or c.startswith(name + "["))}
+        wrong = sorted(kinds - set(_NUMERIC))
+        if wrong:
+            problems.append(f"{where}: tracking {item.signal}: {role} {name!r} is a {wrong[0]} output; metrics "
+                            f"apply to numeric signals ({', '.join(_NUMERIC)})")
+    return problems
+
+
 def is_ssp(path: Path) -> bool:
     return path.suffix.lower() == ".ssp" or (path.is_dir() and (path / "SystemStructure.ssd").is_file())
 
@@ -489,7 +505,12 @@ def _build(path: Path, data: dict[str, Any], table: schema.ScenarioFile, overrid
         columns = system.recorded_columns()
         found: list[str] = []
         case_problems = []
+        types = system.output_types()
         for item in tracking:
+            told = _non_numeric(item, types, label)
+            if told:
+                case_problems.extend(told)
+                continue
             try:
                 found.extend(row[0] for row in item.rows(columns, label))
             except ConfigurationError as error:

@@ -27,7 +27,7 @@ def test_array_elements_are_named_row_major_from_1_with_their_start_values():
     assert names == ["A[1,1]", "A[1,2]", "A[2,1]", "A[2,2]", "u[1]", "u[2]", "y[1]", "y[2]"]
     assert [variables[n].start for n in names[:6]] == [-1.0, 0.0, 0.0, -1.0, 1.0, 2.0]
     assert [variables[n].index for n in names[:4]] == [0, 1, 2, 3]
-    assert "n" not in variables  # the structural parameter is read, not offered
+    assert variables["n"].causality == "structuralParameter" and variables["n"].start == 2
 
 
 def test_a_cascade_of_two_state_space_models_matches_the_matrix_exponential(tmp_path):
@@ -71,7 +71,9 @@ parameters = {{ C = [[0.0, 1.0], [1.0, 0.0]] }}
 @pytest.mark.parametrize("parameters, message", [
     ("{ A = [1.0, 2.0, 3.0] }", "ss.A has 4 elements, got 3 values"),
     ("{ A = [1.0, 2.0, 3.0, 4.0] }", "ss.A is a matrix, got a 1-d array"),
-    ("{ n = 3 }", "has no parameter 'n'"),
+    ("{ A = [[1.0, 2.0, 3.0, 4.0]] }", "ss.A is 2 x 2, got 1 x 4 values"),
+    ("{ n = 3 }", "ss.n is a structural parameter (it sizes arrays): robocosim reads it at its start value 2 "
+                  "and cannot set it"),
 ])
 def test_an_array_of_the_wrong_shape_is_one_line_before_running(tmp_path, capsys, parameters, message):
     scenario = tmp_path / "ss.toml"
