@@ -83,12 +83,15 @@ class ComponentSpec:
 class Connection:
     """Output ``source`` (instance, scalar variable) drives input ``target``:
     ``target = factor * source + offset`` (an SSP's LinearTransformation or unit conversion;
-    written ``"src" = { to = "dst", factor = 2.0 }`` in a system file)."""
+    written ``"src" = { to = "dst", factor = 2.0 }`` in a system file). ``convert``: an
+    Integer or Enumeration output drives a Real (or Float32) input with its value, which the
+    user asked for (``{ to = "dst", convert = true }``); never done without it."""
 
     source: tuple[str, str]
     target: tuple[str, str]
     factor: float = 1.0
     offset: float = 0.0
+    convert: bool = False
 
     @property
     def transformed(self) -> bool:
@@ -355,15 +358,25 @@ def _check_connections(system: SystemDescription, problems: list[str]) -> None:
                     f"({instance}.{variable} is {spec.type}; Real, Float32, Integer, Enumeration and Boolean can)")
                 ok = False
                 break  # one line per connection
-        if ok and len(kinds) == 2 and connection_kind(kinds[0]) != connection_kind(kinds[1]):
+        converting = ok and len(kinds) == 2 and connection_kind(kinds[0]) in ("Integer", "Enumeration") \
+            and connection_kind(kinds[1]) == "Real"
+        if ok and connection.convert and not converting:
+            problems.append(
+                f"{where}: connection {connection}: convert = true takes an Integer or Enumeration output to a "
+                f"Real input ({'.'.join(connection.source)} is {kinds[0]}, {'.'.join(connection.target)} is "
+                f"{kinds[1]})")
+            ok = False
+        elif ok and len(kinds) == 2 and connection_kind(kinds[0]) != connection_kind(kinds[1]) \
+                and not connection.convert:
+            hint = " (convert = true passes its value as a Real)" if converting else ""
             problems.append(
                 f"{where}: connection {connection}: type mismatch: {'.'.join(connection.source)} is {kinds[0]}, "
-                f"{'.'.join(connection.target)} is {kinds[1]} (a connection joins variables of one kind)")
+                f"{'.'.join(connection.target)} is {kinds[1]} (a connection joins variables of one kind){hint}")
             ok = False
-        elif ok and (connection.factor, connection.offset) != (1.0, 0.0) and connection_kind(kinds[0]) != "Real":
+        elif ok and (connection.factor, connection.offset) != (1.0, 0.0) and connection_kind(kinds[1]) != "Real":
             problems.append(
                 f"{where}: connection {connection}: a factor or offset applies to Real variables only "
-                f"({'.'.join(connection.source)} is {kinds[0]})")
+                f"({'.'.join(connection.target)} is {kinds[1]})")
             ok = False
         if ok and connection.target in driven:
             problems.append(

@@ -49,6 +49,7 @@ class ConnectionTarget(_Strict):
     to: str
     factor: float = 1.0
     offset: float = 0.0
+    convert: bool = False  # an Integer or Enumeration output to a Real input (cosim.engine.system.Connection)
 
 
 Target = Union[str, ConnectionTarget]

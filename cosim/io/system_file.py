@@ -134,7 +134,7 @@ def system_from_table(table: schema.SystemTable, source: str) -> SystemDescripti
             if not (math.isfinite(transform.factor) and math.isfinite(transform.offset)):
                 problems.append(f"{source}: connection {src_text} -> {dst_text}: factor and offset must be finite")
                 continue
-            connections.extend(Connection(s, d, transform.factor, transform.offset)
+            connections.extend(Connection(s, d, transform.factor, transform.offset, transform.convert)
                                for s, d in zip(sources, destinations))
     if problems:
         raise ConfigurationError.from_problems(list(dict.fromkeys(problems)))

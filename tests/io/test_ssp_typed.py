@@ -11,6 +11,7 @@ from fmpy import simulate_fmu
 from helpers.c_fmus import c_fmu
 from lxml import etree
 
+from cosim.core.errors import ConfigurationError
 from cosim.engine.master import simulate
 from cosim.io.ssp import read_ssp, write_ssp
 from cosim.io.ssp.common import NSMAP, SSD_FILE
@@ -118,3 +119,35 @@ def test_libcosim_runs_the_typed_ssp_with_our_numbers(tmp_path):
     np.testing.assert_allclose(theirs[:, 5:], ours.values[1:, columns[5:]], rtol=0, atol=1e-14)
     k, odd, _ = closed_form(np.arange(STEPS + 1) * STEP)
     assert math.isclose(theirs[-1, 0], k[-2] + OFFSET) and bool(theirs[-1, 4]) == (not odd[-2])
+
+
+def _converting_system(target):
+    return system_from_dict({
+        "experiment": {"step": STEP, "stop_time": STEPS * STEP, "algorithm": "jacobi"},
+        "components": {"tick": {"fmu": str(c_fmu("ticker", 2))}, "ft": {"fmu": str(c_fmu("feedthrough", 2))}},
+        "connections": {"tick.count": target, "tick.mode": {"to": "ft.u_f32", "convert": True, "factor": 2.0}},
+    }, "convert.toml")
+
+
+def test_an_integer_drives_a_real_only_where_asked_and_keeps_that_through_ssp(tmp_path):
+    system = _converting_system({"to": "ft.u_real", "convert": True})
+    recording = simulate(system)
+    frame = recording.frame()
+    k, _, mode = closed_form(frame.index.to_numpy())
+    np.testing.assert_array_equal(frame["ft.y_real"].to_numpy()[1:], 2.0 * k[:-1])  # y_real = 2 u_real
+    np.testing.assert_array_equal(frame["ft.y_f32"].to_numpy()[1:], mode[:-1].astype(float))  # 2 mode / 2
+    path = write_ssp(system, {}, tmp_path / "convert.ssp")
+    back = read_ssp(path, tmp_path / "x").description(step=STEP, stop_time=STEPS * STEP, algorithm="jacobi")
+    assert {c.target[1]: c.convert for c in back.connections} == {"u_real": True, "u_f32": True}
+    np.testing.assert_array_equal(simulate(back).values, recording.values)
+
+
+@pytest.mark.parametrize("target, message", [
+    ("ft.u_real", "type mismatch: tick.count is Integer, ft.u_real is Real (a connection joins variables of one "
+                  "kind) (convert = true passes its value as a Real)"),
+    ({"to": "ft.u_int", "convert": True}, "convert = true takes an Integer or Enumeration output to a Real input"),
+])
+def test_a_conversion_not_asked_for_or_not_possible_is_one_line(target, message):
+    with pytest.raises(ConfigurationError) as error:
+        _converting_system(target)
+    assert message in str(error.value) and "\n" not in str(error.value)

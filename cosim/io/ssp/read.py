@@ -19,6 +19,7 @@ from cosim.core.errors import ConfigurationError
 from cosim.core.text import article
 from cosim.core.units import UnitError, parse_unit
 from cosim.engine.system import ComponentSpec, SystemDescription, component_variables
+from cosim.engine.typed import connection_kind
 from cosim.io.ssp.common import (
     BASE_UNITS,
     FMU_TYPE,
@@ -406,8 +407,13 @@ def read_ssp(path: str | os.PathLike, extract_dir: str | os.PathLike | None = No
                     "(read with accept_transformations=True to apply it)")
             transformations.append(transformation)
         target = f"{end_e}.{end_c}"
-        connections.setdefault(f"{start_e}.{start_c}", []).append(
-            {"to": target, "factor": factor, "offset": offset} if reason else target)
+        kinds = [connection_kind(interfaces[e][c].type) for e, c in ((start_e, start_c), (end_e, end_c))]
+        # an Integer or Enumeration connector drawn to a Real one: the file asks for the value as a Real
+        convert = kinds[0] in ("Integer", "Enumeration") and kinds[1] == "Real"
+        entry: Any = {"to": target, "factor": factor, "offset": offset} if reason else target
+        if convert:
+            entry = {**entry, "convert": True} if isinstance(entry, dict) else {"to": target, "convert": True}
+        connections.setdefault(f"{start_e}.{start_c}", []).append(entry)
 
     annotation = _robocosim_annotation(document)
     experiment: dict[str, Any] = {"algorithm": annotation.get("algorithm", "jacobi")}
