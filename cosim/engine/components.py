@@ -64,10 +64,15 @@ class Component(ABC):
         # others the row carries (cosim.engine.typed)
         self.output_names = [n for n, v in variables.items() if v.causality == "output" and v.type == "Real"]
         self.output_names += [n for n, v in variables.items() if v.causality == "output"
-                              and v.type != "Real" and v.type in _ROW_TYPES]
+                              and v.type not in ("Real", "String") and v.type in _ROW_TYPES]
         self.text_output_names = [n for n, v in variables.items() if v.causality == "output" and v.type == "String"]
         self.input_names: list[str] = []
         self.feedthrough = True
+
+    def record_strings(self) -> None:
+        """Carry the String outputs in the row too, last (an external FMU's; the master
+        calls this before ``start``)."""
+        self.output_names += [n for n in self.text_output_names if n not in self.output_names]
 
     def connect_inputs(self, names: list[str]) -> None:
         """Declare which inputs :meth:`set_inputs` will set, in that order."""

@@ -384,6 +384,7 @@ def _make_components(system: SystemDescription, backend: str, fmus: Mapping[str,
                     f"{name} is an external FMU ({spec.fmu}); the native backend runs catalogue models only")
             component = fmu_component(name, variables, spec.fmu, parameters, cache, spec.interface, solver,
                                       feedthrough=name in direct)
+            component.record_strings()
         component.feedthrough = name in direct
         components.append(component)
     return components, kinds

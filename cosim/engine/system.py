@@ -147,9 +147,10 @@ class SystemDescription:
         from cosim.engine.typed import ROW_TYPES
 
         columns = {}
-        for name in self.components:
+        for name, component in self.components.items():
             for variable, spec in self.variables(name).items():
-                if spec.causality == "output" and spec.type in ROW_TYPES:
+                if spec.causality == "output" and spec.type in ROW_TYPES \
+                        and (spec.type != "String" or component.fmu is not None):  # an external FMU's strings
                     columns[f"{name}.{variable}"] = spec.unit
         return columns
 
@@ -355,9 +356,16 @@ def _check_connections(system: SystemDescription, problems: list[str]) -> None:
             elif spec.type not in ROW_TYPES:
                 problems.append(
                     f"{where}: connection {connection}: {spec.type} variables cannot be connected "
-                    f"({instance}.{variable} is {spec.type}; Real, Float32, Integer, Enumeration and Boolean can)")
+                    f"({instance}.{variable} is {spec.type}; Real, Float32, Integer, Enumeration, Boolean and "
+                    "String can)")
                 ok = False
                 break  # one line per connection
+            elif spec.type == "String" and system.components[instance].fmu is None:
+                problems.append(
+                    f"{where}: connection {connection}: {instance}.{variable} is a String of a catalogue model; "
+                    "the master carries the Strings of external FMUs only")
+                ok = False
+                break
         converting = ok and len(kinds) == 2 and connection_kind(kinds[0]) in ("Integer", "Enumeration") \
             and connection_kind(kinds[1]) == "Real"
         if ok and connection.convert and not converting:

@@ -7,12 +7,19 @@ UInt8..UInt64, Enumeration and Boolean ones (FMI 3.0), travel in that row too: a
 loses its low bits in the row; the standard's other integers always fit). Each component
 reads and writes them with the FMU's own typed calls (:class:`TypedTransfer`), the Float64
 ones through its fast prebuilt path; the recording gives every column back its type
-(:data:`PANDAS_DTYPES`: pandas ``Int64``, ``boolean``, ``category`` for an Enumeration).
-String variables stay out of the row: their final values are the run's ``text_outputs``.
+(:data:`PANDAS_DTYPES`: pandas ``Int64``, ``boolean``, ``category`` for an Enumeration,
+``string``). A String travels as its code in :data:`STRINGS` (dictionary encoding: one
+append-only table per process, so a String input decodes what another component's output
+encoded); the strings of external FMUs are recorded and connected that way, while the
+catalogue models' String outputs (the self-learning controllers' rule bases, kilobytes each)
+stay out of the row (:meth:`cosim.engine.components.Component.record_strings`); every
+component's final String values are also the run's ``text_outputs``.
 Binary variables (FMI 3.0) are neither connected nor recorded.
 
 A connection joins variables of one kind (:func:`connection_kind`): Real with Float32,
-integers of any width with each other, Enumeration with Enumeration, Boolean with Boolean.
+integers of any width with each other, Enumeration with Enumeration, Boolean with Boolean,
+String with String; an Integer or Enumeration output drives a Real input only where the
+connection says ``convert = true``.
 """
 from __future__ import annotations
 
@@ -21,17 +28,47 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PANDAS_DTYPES", "ROW_TYPES", "TypedTransfer", "connection_kind", "typed_frame"]
+__all__ = ["PANDAS_DTYPES", "ROW_TYPES", "STRINGS", "StringTable", "TypedTransfer", "connection_kind", "typed_frame"]
 
-ROW_TYPES = ("Real", "Float32", "Integer", "Enumeration", "Boolean")
+ROW_TYPES = ("Real", "Float32", "Integer", "Enumeration", "Boolean", "String")
 """Variable types (the FMI 2.0 vocabulary of :class:`cosim.adapter.layout.VariableSpec`; FMI 3.0
 types as :func:`cosim.engine.fmu_info.read_fmu` maps them) carried in the master's row."""
 
-PANDAS_DTYPES = {"Integer": "Int64", "Enumeration": "category", "Boolean": "boolean"}
+PANDAS_DTYPES = {"Integer": "Int64", "Enumeration": "category", "Boolean": "boolean", "String": "string"}
 """The pandas dtype a recorded column of each non-float type gets (Real, Float32: float64)."""
 
 _KINDS = {"Real": "Real", "Float32": "Real", "Integer": "Integer", "Enumeration": "Enumeration",
           "Boolean": "Boolean", "String": "String"}
+
+
+class StringTable:
+    """Strings by code (a float in the row): :meth:`code` gives a string's, :meth:`text` a
+    code's string; codes are never reused, so a recorded code stays valid in the process."""
+
+    def __init__(self) -> None:
+        self._codes: dict[str, int] = {}
+        self._texts: list[str] = []
+
+    def code(self, text: str | bytes | None) -> float:
+        if isinstance(text, bytes):
+            text = text.decode("utf-8")
+        text = "" if text is None else text
+        code = self._codes.get(text)
+        if code is None:
+            code = self._codes[text] = len(self._texts)
+            self._texts.append(text)
+        return float(code)
+
+    def text(self, code: float) -> str:
+        return self._texts[int(code)]
+
+    def decode(self, codes: np.ndarray) -> list[str | None]:
+        """The strings of ``codes`` (NaN, a row not reached: None)."""
+        return [None if c != c else self._texts[int(c)] for c in codes]
+
+
+STRINGS = StringTable()
+"""The process's string table (:class:`StringTable`)."""
 
 
 def connection_kind(variable_type: str) -> str:
@@ -120,6 +157,7 @@ class _Group:
 
     def __init__(self, get: Any, put: Any, convert: Any, sized: bool, items: dict[int, list[Any]]) -> None:
         self.get, self.put, self.convert, self.sized = get, put, convert, sized
+        self.string = convert == STRINGS.text  # codes in the row, strings in the FMU
         self.refs = list(items)
         self.sizes = [size for size, _ in items.values()]
         starts = np.cumsum([0] + self.sizes[:-1])
@@ -134,6 +172,8 @@ class _Group:
         refs = self.refs if refs is None else refs
         total = sum(self.sizes) if total is None else total
         values = self.get(refs, total) if self.sized else self.get(refs)
+        if self.string:
+            return np.array([STRINGS.code(v) for v in values], dtype=float)
         return np.asarray(values, dtype=float)
 
     def put_from(self, vector: np.ndarray, only: np.ndarray | None) -> None:
@@ -153,6 +193,8 @@ def _converter(call: str) -> Any:
     """Python value of a row entry for a setter: bool (nonzero is true), float or int (rounded)."""
     if call == "Boolean":
         return lambda v: bool(v != 0)
+    if call == "String":
+        return STRINGS.text
     if call.startswith("Float"):
         return float
     return lambda v: round(v)
@@ -173,6 +215,8 @@ def typed_frame(frame: Any, types: dict[str, str]) -> Any:
             flags = pd.array(numbers != 0, dtype="boolean")
             flags[np.isnan(numbers)] = pd.NA
             frame[column] = flags
+        elif kind == "String":
+            frame[column] = pd.array(STRINGS.decode(values.to_numpy(dtype=float)), dtype="string")
         else:
             integers = values.round().astype("Int64")  # NaN -> <NA>
             frame[column] = integers.astype("category") if kind == "Enumeration" else integers

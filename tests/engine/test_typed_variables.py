@@ -47,6 +47,7 @@ interface = "me"
 "ft.y_bool" = "ft3.u_bool"
 "ft.y_mode" = "ft3.u_mode"
 "ft.y_real" = "ft3.u_f32"
+"ft.y_text" = "ft3.u_text"
 {extra_connections}
 ''')
     return path
@@ -76,7 +77,10 @@ def test_every_type_is_recorded_with_its_dtype_and_connected(tmp_path):
     np.testing.assert_array_equal(series["ft3.y_f32"].to_numpy(),
                                   (series["ball.h"].to_numpy() * 2).astype(np.float32) / np.float32(2))
     assert set(series["ft3.y_mode"].astype(int)) == {1}
-    assert result.text_outputs == {"ft.y_text": "hello:world", "ft3.y_text": "hello:world"}
+    assert result.text_outputs == {"ft.y_text": "hello:world", "ft3.y_text": "hello:hello:world"}
+    # Strings: recorded per point as pandas strings, and connected (y_text = label + ":" + u_text)
+    assert series["ft.y_text"].dtype == "string" and set(series["ft.y_text"]) == {"hello:world"}
+    assert set(series["ft3.y_text"]) == {"hello:hello:world"}
     # a discrete input enters Event Mode only where it changed: at t0 and at each grid point
     # after an impact (the last impact and the rest share one)
     changes = 1 + len(np.unique(np.searchsorted(t, impacts, side="left")))
@@ -96,13 +100,15 @@ def test_parameters_of_every_type_are_set(tmp_path):
                                   series["ball.bounces"].to_numpy(dtype=int) + 5)
     np.testing.assert_array_equal(series["ft.y_bool"].to_numpy(dtype=bool), series["ball.resting"].to_numpy(dtype=bool))
     assert result.text_outputs["ft.y_text"] == "hi:world"
+    assert set(series["ft3.y_text"]) == {"hello:hi:world"}
 
 
 @pytest.mark.parametrize("connection, message", [
     ('"ft3.y_bool" = "ft.u_i8"', "type mismatch: ft3.y_bool is Boolean, ft.u_i8 is Integer"),
     ('"ball.v" = "ft3.u_int"', "type mismatch: ball.v is Real, ft3.u_int is Integer"),
     ('"ft3.y_mode" = "ft.u_u16"', "type mismatch: ft3.y_mode is Enumeration, ft.u_u16 is Integer"),
-    ('"ft.y_text" = "ft3.u_text"', "String variables cannot be connected"),
+    ('"ft3.y_text" = "ft.u_i8"', "type mismatch: ft3.y_text is String, ft.u_i8 is Integer"),
+    ('"ft3.y_bool" = { to = "ft.u_f32", convert = true }', "convert = true takes an Integer or Enumeration output"),
 ])
 def test_a_type_mismatch_in_a_connection_is_one_line_before_running(tmp_path, capsys, connection, message):
     path = scenario(tmp_path, extra_connections=connection)

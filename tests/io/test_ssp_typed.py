@@ -21,7 +21,8 @@ STEP, STEPS, PERIOD, OFFSET = 0.05, 20, 0.1, 5
 
 
 def typed_system(with_mode=False):
-    connections = {"tick.count": "ft.u_int", "tick.odd": "ft.u_bool", "tick.level": "ft.u_real"}
+    connections = {"tick.count": "ft.u_int", "tick.odd": "ft.u_bool", "tick.level": "ft.u_real",
+                   "tick.label": "ft.u_text"}
     if with_mode:
         connections["tick.mode"] = "ft.u_mode"
     return system_from_dict({
@@ -52,6 +53,8 @@ def test_every_type_goes_through_co_simulation_as_the_closed_form_and_fmpy_say()
     np.testing.assert_array_equal(frame["ft.y_mode"].astype(int).to_numpy()[1:], mode[:-1])
     np.testing.assert_allclose(frame["ft.y_real"].to_numpy()[1:], 2 * t[:-1], rtol=0, atol=1e-15)
     assert recording.text_outputs["tick.label"] == f"tick {k[-1]}"
+    assert list(frame["tick.label"]) == [f"tick {n}" for n in k] and frame["ft.y_text"].dtype == "string"
+    assert list(frame["ft.y_text"])[1:] == [f"hello:tick {n}" for n in k[:-1]]
     reference = simulate_fmu(str(c_fmu("ticker", 2)), fmi_type="CoSimulation", stop_time=STEPS * STEP,
                              output_interval=STEP, output=["count", "odd", "level", "mode"])
     for name in ("count", "odd", "mode"):
@@ -74,6 +77,7 @@ def test_an_ssp_of_a_typed_system_carries_the_types_and_comes_back(tmp_path):
     assert types[("tick", "odd")] == "Boolean" and types[("ft", "u_bool")] == "Boolean"
     assert types[("ft", "y_f32")] == "Real" and types[("ft", "y_i8")] == "Integer"  # SSP 1.0's mapping
     assert types[("tick", "mode")] == "Enumeration:Mode" and types[("ft", "u_mode")] == "Enumeration:Mode"
+    assert types[("tick", "label")] == "String" and types[("ft", "u_text")] == "String"
     items = ssd.findall("ssd:Enumerations/ssc:Enumeration[@name='Mode']/ssc:Item", NSMAP)
     assert [(i.get("name"), i.get("value")) for i in items] == [("off", "1"), ("slow", "2"), ("fast", "3")]
     back = read_ssp(path, tmp_path / "x").description(step=STEP, stop_time=STEPS * STEP, algorithm="jacobi")
@@ -105,9 +109,10 @@ def test_libcosim_runs_the_typed_ssp_with_our_numbers(tmp_path):
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
     integers, booleans, reals = ["y_int", "y_i8", "y_i64", "updates"], ["y_bool"], ["y_real", "y_f32"]
-    rows = []
+    rows, texts = [], []
     for _ in range(STEPS):
         execution.step(1)
+        texts.append(observer.last_string_values(ft, [reference["y_text"]])[0])
         rows.append([*observer.last_integer_values(ft, [reference[n] for n in integers]),
                      *observer.last_boolean_values(ft, [reference[n] for n in booleans]),
                      *observer.last_real_values(ft, [reference[n] for n in reals])])
@@ -117,6 +122,8 @@ def test_libcosim_runs_the_typed_ssp_with_our_numbers(tmp_path):
     np.testing.assert_array_equal(theirs[:, :5], ours.values[1:, columns[:5]])  # Integer, Boolean: exact
     # Real: to round-off (libcosim's time is k * step in integer nanoseconds, ours t + h)
     np.testing.assert_allclose(theirs[:, 5:], ours.values[1:, columns[5:]], rtol=0, atol=1e-14)
+    ours_texts = ours.frame()["ft.y_text"].tolist()[1:]
+    assert [t.decode() if isinstance(t, bytes) else t for t in texts] == ours_texts
     k, odd, _ = closed_form(np.arange(STEPS + 1) * STEP)
     assert math.isclose(theirs[-1, 0], k[-2] + OFFSET) and bool(theirs[-1, 4]) == (not odd[-2])
 
