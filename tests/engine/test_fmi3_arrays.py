@@ -82,3 +82,43 @@ def test_an_array_of_the_wrong_shape_is_one_line_before_running(tmp_path, capsys
     code = main(["run", str(scenario), "--out", str(tmp_path / "out"), "--quiet"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and message in err and err.count("\n") == 0
+
+
+@pytest.mark.parametrize("solver, tolerance", [("rk4", 1e-9), ("cvode", 1e-7)])
+def test_one_state_space_model_matches_fmpy_and_the_matrix_exponential(tmp_path, solver, tolerance):
+    from fmpy import simulate_fmu
+
+    path = c_fmu("state_space", 3)
+    scenario = tmp_path / "ss.toml"
+    scenario.write_text(f'[experiment]\nstep = {STEP}\nstop_time = {STOP}\nsolver = "{solver}"\nrtol = 1e-10\n'
+                        f'atol = 1e-10\n[components.ss]\nfmu = "{path}"\ninterface = "me"\n'
+                        'parameters = { A = [[-1.0, 0.5], [0.0, -2.0]] }\n')
+    series = robocosim.run(scenario, out=tmp_path / "out")["run"].timeseries
+    reference = simulate_fmu(str(path), fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-10,
+                             output_interval=STEP, stop_time=STOP, record_events=False,
+                             start_values={"A": [-1.0, 0.5, 0.0, -2.0]})
+    np.testing.assert_allclose(series[["ss.y[1]", "ss.y[2]"]].to_numpy(), reference["y"], rtol=0, atol=1e-7)
+    f, g, _ = zoh(A1, np.eye(2), np.eye(2), STEP)
+    x, exact = np.zeros(2), []
+    for _ in range(len(series)):
+        exact.append(x)
+        x = f @ x + g @ np.array([1.0, 2.0])
+    np.testing.assert_allclose(series[["ss.x[1]", "ss.x[2]"]].to_numpy(), np.array(exact), rtol=0, atol=tolerance)
+
+
+def test_one_element_of_an_array_input_connected_leaves_the_others_at_their_start(tmp_path):
+    """ss2.u[2] = ss1.y[1]; ss2.u[1] stays 1 (its start), set with the array whole."""
+    path = c_fmu("state_space", 3)
+    scenario = tmp_path / "ss.toml"
+    scenario.write_text(f'[experiment]\nstep = {STEP}\nstop_time = {STOP}\nsubsteps = 20\n'
+                        f'[components.ss1]\nfmu = "{path}"\ninterface = "me"\n'
+                        f'[components.ss2]\nfmu = "{path}"\ninterface = "me"\n'
+                        '[connections]\n"ss1.y[1]" = "ss2.u[2]"\n')
+    series = robocosim.run(scenario, out=tmp_path / "out")["run"].timeseries
+    f, g, _ = zoh(-np.eye(2), np.eye(2), np.eye(2), STEP)  # both at A = -I, B = C = I
+    x1, x2, expected = np.zeros(2), np.zeros(2), []
+    for _ in range(len(series)):
+        expected.append(np.concatenate([x1, x2]))
+        x1, x2 = f @ x1 + g @ np.array([1.0, 2.0]), f @ x2 + g @ np.array([1.0, x1[0]])
+    np.testing.assert_allclose(series[["ss1.x[1]", "ss1.x[2]", "ss2.x[1]", "ss2.x[2]"]].to_numpy(),
+                               np.array(expected), rtol=0, atol=1e-10)
