@@ -18,7 +18,7 @@ from cosim.adapter.layout import VariableSpec
 from cosim.core.errors import ConfigurationError
 from cosim.engine.settings import INTERFACES
 
-__all__ = ["FmuInfo", "check_interface", "check_model_exchange", "interfaces_of", "model_interfaces", "read_fmu"]
+__all__ = ["FmuInfo", "check_clocks", "check_interface", "check_model_exchange", "interfaces_of", "model_interfaces", "read_fmu"]
 
 # FMI 3.0 variable types in the FMI 2.0 vocabulary the master and cosim.engine.system use
 _TYPE_FAMILY = {
@@ -56,6 +56,9 @@ class FmuInfo:
     continuous_states, event_indicators : int
     clocks : tuple of str
         Names of clock variables.
+    offered : tuple of str
+        Every interface the FMU declares, by the standard's name (``"CoSimulation"``,
+        ``"ModelExchange"``, ``"ScheduledExecution"``), for messages.
     """
 
     path: Path
@@ -67,6 +70,7 @@ class FmuInfo:
     continuous_states: int
     event_indicators: int
     clocks: tuple[str, ...]
+    offered: tuple[str, ...] = ()
 
 
 def read_fmu(path: Path) -> FmuInfo:
@@ -132,7 +136,12 @@ def read_fmu(path: Path) -> FmuInfo:
     return FmuInfo(path=path, fmi_version=version, interfaces=interfaces, variables=variables,
                    feedthrough=feedthrough, feedthrough_assumed=feedthrough and not declared,
                    continuous_states=description.numberOfContinuousStates,
-                   event_indicators=description.numberOfEventIndicators, clocks=clocks)
+                   event_indicators=description.numberOfEventIndicators, clocks=clocks,
+                   offered=tuple(name for name, element in (("CoSimulation", description.coSimulation),
+                                                            ("ModelExchange", description.modelExchange),
+                                                            ("ScheduledExecution",
+                                                             getattr(description, "scheduledExecution", None)))
+                                 if element is not None))
 
 
 def _start_value(start: Any, family: str) -> Any:
@@ -175,8 +184,19 @@ def check_model_exchange(info: FmuInfo, label: str) -> None:
     it must offer ModelExchange and have no clocks (event indicators are fine)."""
     if "me" not in info.interfaces:
         raise ConfigurationError(f"{label} has no ModelExchange interface")
+    check_clocks(info, label)
+
+
+def check_clocks(info: FmuInfo, label: str) -> None:
+    """One-line ConfigurationError if the FMU ``info`` describes needs clocks or scheduled
+    execution, which the master does not run; the message names what the FMU offers."""
+    offers = ", ".join(info.offered) or "no interface"
+    if not info.interfaces:
+        raise ConfigurationError(f"{label} offers {offers} only: robocosim runs CoSimulation and ModelExchange "
+                                 "(clocks and scheduled execution are not supported)")
     if info.clocks:
-        raise ConfigurationError(f"{label} declares clocks ({', '.join(info.clocks)}): clocks are not supported")
+        raise ConfigurationError(f"{label} declares clocks ({', '.join(info.clocks)}): clocks and scheduled "
+                                 f"execution are not supported (it offers {offers})")
 
 
 def interfaces_of(path: Path) -> tuple[str, ...]:

@@ -40,7 +40,7 @@ import numpy as np
 from cosim.adapter.layout import VariableSpec, variable_layout
 from cosim.core.catalog import get_model
 from cosim.core.errors import ConfigurationError
-from cosim.engine.fmu_info import check_interface, check_model_exchange, read_fmu
+from cosim.engine.fmu_info import check_clocks, check_interface, check_model_exchange, read_fmu
 from cosim.engine.ordering import feedthrough_of, schedule
 from cosim.engine.settings import ALGORITHMS, INTERFACES, SOLVERS, SolverSettings
 from plant_models.base import ParameterError, split_scalar_name
@@ -305,6 +305,7 @@ def _check_component(spec: ComponentSpec, where: str, problems: list[str]) -> No
     elif spec.interface in INTERFACES:
         info = read_fmu(Path(spec.fmu))
         try:
+            check_clocks(info, f"{spec.name} ({Path(spec.fmu).name})")
             check_interface(spec.interface, info.interfaces, f"{spec.name} ({Path(spec.fmu).name})")
             if spec.interface == "me":
                 check_model_exchange(info, f"{spec.name} ({Path(spec.fmu).name})")
