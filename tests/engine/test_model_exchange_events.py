@@ -82,6 +82,10 @@ def test_bouncing_ball_impacts_at_the_closed_form_times(tmp_path, version, solve
     expected = np.array([ball_state(t, times, speeds) for t in series.index])
     tolerance = 1e-9 if solver == "rk4" else 1e-6
     np.testing.assert_allclose(series[["m.h", "m.v"]].to_numpy(), expected, rtol=0, atol=tolerance)
+    # fmiXCompletedIntegratorStep once per accepted step (RK4: one per 10 ms, CVODE: one per
+    # return at a communication point), plus one for each step an event shortened; never after
+    # the trial stages of a location (the FMU's state machine also refuses a call out of turn)
+    assert series["m.completed_steps"].iloc[-1] == 300 + 11
 
 
 @pytest.mark.parametrize("version, solver", VERSIONS_AND_SOLVERS)

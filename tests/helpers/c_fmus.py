@@ -58,6 +58,9 @@ def _ball() -> list[Variable]:
         Variable("t_impact", 9, causality="output", variability="discrete", initial="exact", start=0.0),
         Variable("bounces", 10, "Integer", "output", "discrete", initial="exact", start=0, fmi3_type="Int32"),
         Variable("resting", 11, "Boolean", "output", "discrete", initial="exact", start=False),
+        # the shells count fmiXCompletedIntegratorStep calls in slot 127 (model.h: COMPLETED_STEPS)
+        Variable("completed_steps", 127, "Integer", "output", "discrete", initial="exact", start=0,
+                 fmi3_type="Int32"),
     ]
 
 

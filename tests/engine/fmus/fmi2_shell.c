@@ -151,9 +151,22 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     (void)c; (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz; return fmi2Error;
 }
 
-fmi2Status fmi2EnterEventMode(fmi2Component c) { INSTANCE->mode = 2; return fmi2OK; }
+/* the Model Exchange state machine's transitions the master must respect (FMI 2.0, 3.2.3):
+ * a call out of turn is an error, so a wrong sequence fails the tests that run it */
+static int in_mode(Instance *instance, int mode, const char *call) {
+    if (instance->mode == mode) return 1;
+    log_error(instance, call);
+    return 0;
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    if (!in_mode(INSTANCE, 3, "fmi2EnterEventMode outside Continuous-Time Mode")) return fmi2Error;
+    INSTANCE->mode = 2;
+    return fmi2OK;
+}
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
+    if (!in_mode(INSTANCE, 2, "fmi2NewDiscreteStates outside Event Mode")) return fmi2Error;
     Model *m = &INSTANCE->m;
     m->values_changed = 0;
     m->next_time_defined = 0;
@@ -168,11 +181,17 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
     return fmi2OK;
 }
 
-fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { INSTANCE->mode = 3; return fmi2OK; }
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    if (!in_mode(INSTANCE, 2, "fmi2EnterContinuousTimeMode outside Event Mode")) return fmi2Error;
+    INSTANCE->mode = 3;
+    return fmi2OK;
+}
 
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetPrior, fmi2Boolean *enterEventMode,
                                        fmi2Boolean *terminateSimulation) {
-    (void)c; (void)noSetPrior;
+    (void)noSetPrior;
+    if (!in_mode(INSTANCE, 3, "fmi2CompletedIntegratorStep outside Continuous-Time Mode")) return fmi2Error;
+    INSTANCE->m.i[COMPLETED_STEPS] += 1;
     *enterEventMode = fmi2False;
     *terminateSimulation = fmi2False;
     return fmi2OK;

@@ -9,6 +9,7 @@ typedef struct {
     Model m;
     fmi3InstanceEnvironment environment;
     fmi3LogMessageCallback logger;
+    int mode; /* 0 instantiated, 1 initialization, 2 event, 3 continuous time */
 } Instance;
 
 #define INSTANCE ((Instance *)instance)
@@ -36,20 +37,34 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token, fmi
 
 void fmi3FreeInstance(fmi3Instance instance) { free(instance); }
 
+/* the Model Exchange state machine's transitions the master must respect (FMI 3.0, 3.2):
+ * a call out of turn is an error, so a wrong sequence fails the tests that run it */
+static int in_mode(Instance *self, int mode, const char *call) {
+    if (self->mode == mode) return 1;
+    log_error(self, call);
+    return 0;
+}
+
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
     INSTANCE->m.time = startTime;
+    INSTANCE->mode = 1;
     return fmi3OK;
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     model_initialize(&INSTANCE->m);
     INSTANCE->m.initialized = 1;
+    INSTANCE->mode = 2;
     return fmi3OK;
 }
 
-fmi3Status fmi3EnterEventMode(fmi3Instance instance) { (void)instance; return fmi3OK; }
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    if (!in_mode(INSTANCE, 3, "fmi3EnterEventMode outside Continuous-Time Mode")) return fmi3Error;
+    INSTANCE->mode = 2;
+    return fmi3OK;
+}
 fmi3Status fmi3Terminate(fmi3Instance instance) { (void)instance; return fmi3OK; }
 
 fmi3Status fmi3Reset(fmi3Instance instance) {
@@ -140,6 +155,7 @@ fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], s
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *needUpdate, fmi3Boolean *terminate,
                                     fmi3Boolean *nominalsChanged, fmi3Boolean *valuesChanged,
                                     fmi3Boolean *nextTimeDefined, fmi3Float64 *nextTime) {
+    if (!in_mode(INSTANCE, 2, "fmi3UpdateDiscreteStates outside Event Mode")) return fmi3Error;
     Model *m = &INSTANCE->m;
     m->values_changed = 0;
     m->next_time_defined = 0;
@@ -154,11 +170,17 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *needUpda
     return fmi3OK;
 }
 
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) { (void)instance; return fmi3OK; }
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
+    if (!in_mode(INSTANCE, 2, "fmi3EnterContinuousTimeMode outside Event Mode")) return fmi3Error;
+    INSTANCE->mode = 3;
+    return fmi3OK;
+}
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetPrior, fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminate) {
-    (void)instance; (void)noSetPrior;
+    (void)noSetPrior;
+    if (!in_mode(INSTANCE, 3, "fmi3CompletedIntegratorStep outside Continuous-Time Mode")) return fmi3Error;
+    INSTANCE->m.i[COMPLETED_STEPS] += 1;
     *enterEventMode = fmi3False;
     *terminate = fmi3False;
     return fmi3OK;

@@ -13,6 +13,7 @@
 
 #define MAX_SLOTS 128
 #define MAX_STRING 128
+#define COMPLETED_STEPS (MAX_SLOTS - 1) /* i[] slot the shells count fmiXCompletedIntegratorStep calls in */
 
 typedef struct {
     double time;
