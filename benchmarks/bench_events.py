@@ -2,8 +2,8 @@
 
 Rerun with::
 
-    python benchmarks/bench_events.py               # 5 interleaved repetitions, FMI 2.0 and 3.0
-    python benchmarks/bench_events.py --reps 9
+    python benchmarks/bench_events.py               # 15 interleaved repetitions, FMI 2.0 and 3.0
+    python benchmarks/bench_events.py --reps 30
 
 One process, one FMU: the C bouncing ball of the tests (tests/engine/fmus/bouncing_ball.c,
 h0 = 1 m, e = 0.7, at rest after 11 impacts below 0.1 m/s), model exchange, 3 s at a 10 ms
@@ -16,10 +16,12 @@ communication step (300 steps). Variants, alternated so that all see the same ma
   ``record_events=False`` (its default Euler would not locate the impacts).
 
 Each run is whole: load, instantiate, initialise, simulate, terminate (robocosim through
-``cosim.master.simulate`` on the scenario's system; no result files). The cost per step is
-the difference between a 3 s run and a one-step run, over the 299 extra steps (so loading
-and set-up, which dominate a 0.1 s run, cancel); the whole 3 s run is shown too. Reported,
-median over repetitions: microseconds per step, the ratio to fmpy at the same tolerance,
+``cosim.engine.master.simulate`` on the scenario's system; no result files). The cost per
+step is the difference between a 3 s run and a one-step run, over the 299 extra steps (so
+loading and set-up, which dominate a 0.1 s run, cancel); the whole 3 s run is shown too.
+Timed in CPU time of this process (``time.process_time``: waiting for a core on a shared
+machine does not count) and reported as the fastest of the repetitions (the wall-clock median
+of such a difference went negative under a load of 6 on 2 cores): microseconds per step, the ratio to fmpy at the same tolerance,
 robocosim's derivative evaluations per step, and the worst impact-time error over the first
 ten impacts against the closed form.
 """
@@ -27,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import statistics
 import sys
 import tempfile
 import time
@@ -102,7 +103,7 @@ def derivative_calls(path: Path, solver: str, tolerance: float) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--reps", type=int, default=5)
+    parser.add_argument("--reps", type=int, default=15)
     args = parser.parse_args()
     exact = closed_form_impacts()
     steps = round(STOP / STEP)
@@ -126,22 +127,22 @@ def main() -> None:
                     errors[name] = float(np.max(np.abs(impacts[:10] - exact))) if len(impacts) >= 10 else math.nan
             for _ in range(args.reps):
                 for key, run in variants.items():
-                    started = time.perf_counter()
+                    started = time.process_time()
                     run()
-                    seconds[key].append(time.perf_counter() - started)
-            print(f"FMI {version}.0 bouncing ball, {steps} steps of {STEP * 1e3:g} ms, median of {args.reps}")
+                    seconds[key].append(time.process_time() - started)
+            print(f"FMI {version}.0 bouncing ball, {steps} steps of {STEP * 1e3:g} ms, fastest of {args.reps}")
             print(f"{'variant':24s} {'us/step':>9s} {'vs fmpy':>8s} {'3 s run, ms':>12s} {'deriv/step':>11s} "
                   f"{'max |impact - exact|':>21s}")
             names = list(dict.fromkeys(name for name, _ in variants))
 
             def per_step(name: str) -> float:
-                whole, one = (statistics.median(seconds[(name, stop)]) for stop in (STOP, STEP))
+                whole, one = (min(seconds[(name, stop)]) for stop in (STOP, STEP))
                 return (whole - one) / (steps - 1) * 1e6
 
             for name in names:
                 tolerance = name.rsplit(" ", 1)[-1] if "CVODE" in name else "1e-10"
                 us = per_step(name)
-                whole = statistics.median(seconds[(name, STOP)]) * 1e3
+                whole = min(seconds[(name, STOP)]) * 1e3
                 calls = f"{derivative_calls(path, *settings[name]):.1f}" if name in settings else "-"
                 print(f"{name:24s} {us:9.1f} {us / per_step(f'fmpy CVODE {tolerance}'):8.2f} {whole:12.1f} "
                       f"{calls:>11s} {errors[name]:21.1e}")

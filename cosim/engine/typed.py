@@ -23,6 +23,8 @@ connection says ``convert = true``.
 """
 from __future__ import annotations
 
+import ctypes
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -64,7 +66,7 @@ class StringTable:
 
     def decode(self, codes: np.ndarray) -> list[str | None]:
         """The strings of ``codes`` (NaN, a row not reached: None)."""
-        return [None if c != c else self._texts[int(c)] for c in codes]
+        return [None if math.isnan(c) else self._texts[int(c)] for c in codes]
 
 
 STRINGS = StringTable()
@@ -130,7 +132,8 @@ class TypedTransfer:
             item = groups.setdefault(call, {}).setdefault(spec.value_reference, [sizes[spec.owner] if array else 1, []])
             item[1].append((spec.index if array else 0, position))
         self.float_positions = None if len(self.float_names) == len(names) else np.array(float_positions, dtype=int)
-        self._groups = [_Group(getattr(fmu, f"get{call}"), getattr(fmu, f"set{call}"), _converter(call),
+        self._groups = [_Group(_raw_getter(fmu, call, version, list(items), sum(i[0] for i in items.values()))
+                               or getattr(fmu, f"get{call}"), getattr(fmu, f"set{call}"), _converter(call),
                                version == "3.0", items) for call, items in groups.items()]
 
     @property
@@ -168,10 +171,10 @@ class _Group:
         self.item_of = np.repeat(np.arange(len(self.refs)), [len(elements) for _, elements in items.values()])
         self.starts = starts
 
-    def get_all(self, refs: list[int] | None = None, total: int | None = None) -> np.ndarray:
-        refs = self.refs if refs is None else refs
-        total = sum(self.sizes) if total is None else total
-        values = self.get(refs, total) if self.sized else self.get(refs)
+    def get_all(self) -> np.ndarray:
+        if isinstance(self.get, _RawGetter):
+            return self.get()
+        values = self.get(self.refs, sum(self.sizes)) if self.sized else self.get(self.refs)
         if self.string:
             return np.array([STRINGS.code(v) for v in values], dtype=float)
         return np.asarray(values, dtype=float)
@@ -187,6 +190,50 @@ class _Group:
         refs = [self.refs[i] for i in chosen]
         values = np.concatenate([flat[self.starts[i]: self.starts[i] + self.sizes[i]] for i in chosen])
         self.put(refs, [self.convert(v) for v in values])
+
+
+_CTYPES = {"Integer": ctypes.c_int, "Float32": ctypes.c_float, "Float64": ctypes.c_double,
+           "Int8": ctypes.c_int8, "UInt8": ctypes.c_uint8, "Int16": ctypes.c_int16, "UInt16": ctypes.c_uint16,
+           "Int32": ctypes.c_int32, "UInt32": ctypes.c_uint32, "Int64": ctypes.c_int64, "UInt64": ctypes.c_uint64}
+
+
+class _RawGetter:
+    """``fmi2GetInteger`` / ``fmi3GetInt32`` ... straight through ctypes into a preallocated
+    buffer (fmpy's wrappers build their arrays on every call: 10 µs a read)."""
+
+    def __init__(self, function: Any, instance: Any, name: str, refs: list[int], ctype: Any, total: int,
+                 sized: bool) -> None:
+        self.function, self.instance, self.name, self.sized = function, instance, name, sized
+        self.refs = (ctypes.c_uint32 * len(refs))(*refs)
+        self.count, self.total = len(refs), total
+        self.buffer = (ctype * total)()
+        self.view = np.ctypeslib.as_array(self.buffer)
+
+    def __call__(self) -> np.ndarray:
+        from fmpy.fmi1 import FMICallException
+
+        if self.sized:
+            status = self.function(self.instance, self.refs, self.count, self.buffer, self.total)
+        else:
+            status = self.function(self.instance, self.refs, self.count, self.buffer)
+        if status > 1:
+            raise FMICallException(self.name, status)
+        return self.view.astype(float)
+
+
+def _raw_getter(fmu: Any, call: str, version: str, refs: list[int], total: int) -> _RawGetter | None:
+    """A :class:`_RawGetter` for the getter of ``call``; None for Strings (fmpy's wrapper
+    decodes them) or where the FMU is not an fmpy instance with a DLL."""
+    ctype = _CTYPES.get(call)
+    if call == "Boolean":  # fmi2Boolean is an int, fmi3Boolean a bool
+        ctype = ctypes.c_int if version == "2.0" else ctypes.c_bool
+    dll, instance = getattr(fmu, "dll", None), getattr(fmu, "component", None)
+    if ctype is None or dll is None or instance is None:
+        return None
+    name = f"fmi{version[0]}Get{call}"
+    function = getattr(dll, name)
+    function.restype = ctypes.c_int
+    return _RawGetter(function, ctypes.c_void_p(instance), name, refs, ctype, total, version == "3.0")
 
 
 def _converter(call: str) -> Any:
