@@ -12,6 +12,9 @@ communication step (300 steps). Variants, alternated so that all see the same ma
 * robocosim RK4 (one RK4 step per communication step, each impact located to 1e-12 s by
   re-integration from the step's start),
 * robocosim CVODE at rtol = atol = 1e-6 and 1e-10 (CVODE's root finding),
+* robocosim RK4 and CVODE 1e-10 on the ball dropped from 100 m (no impact within 3 s, the
+  indicator still read every step): the difference to h0 = 1 m is the cost of the 11
+  impacts -- location, Event Mode, restart,
 * fmpy's ``simulate_fmu`` with CVODE at the same tolerances, ``output_interval = 0.01``,
   ``record_events=False`` (its default Euler would not locate the impacts).
 
@@ -55,11 +58,12 @@ def closed_form_impacts(n: int = 10) -> np.ndarray:
     return np.array(times)
 
 
-def robocosim_variant(path: Path, solver: str, tolerance: float, directory: Path, stop: float = STOP):
-    scenario = directory / f"ball_{path.stem}_{solver}_{tolerance:g}_{stop:g}.toml"
+def robocosim_variant(path: Path, solver: str, tolerance: float, directory: Path, stop: float = STOP,
+                      h0: float = H0):
+    scenario = directory / f"ball_{path.stem}_{solver}_{tolerance:g}_{stop:g}_{h0:g}.toml"
     scenario.write_text(f'[experiment]\nstep = {STEP}\nstop_time = {stop}\nsolver = "{solver}"\n'
                         f'rtol = {tolerance}\natol = {tolerance}\n'
-                        f'[components.ball]\nfmu = "{path}"\ninterface = "me"\n')
+                        f'[components.ball]\nfmu = "{path}"\ninterface = "me"\nparameters = {{ h0 = {h0} }}\n')
     system = load_scenario(scenario).cases["run"].system
 
     def run() -> np.ndarray:
@@ -117,6 +121,10 @@ def main() -> None:
                     variants[(f"robocosim CVODE {tolerance:g}", stop)] = robocosim_variant(
                         path, "cvode", tolerance, Path(tmp), stop)
                     variants[(f"fmpy CVODE {tolerance:g}", stop)] = fmpy_variant(path, tolerance, stop)
+                # the same ball dropped from 100 m: no impact in 3 s, the indicator still watched
+                variants[("RK4, no impact", stop)] = robocosim_variant(path, "rk4", 1e-6, Path(tmp), stop, 100.0)
+                variants[("CVODE 1e-10, no impact", stop)] = robocosim_variant(path, "cvode", 1e-10, Path(tmp),
+                                                                               stop, 100.0)
             settings = {"robocosim RK4": ("rk4", 1e-6), "robocosim CVODE 1e-06": ("cvode", 1e-6),
                         "robocosim CVODE 1e-10": ("cvode", 1e-10)}
             seconds: dict[tuple[str, float], list[float]] = {key: [] for key in variants}
@@ -140,7 +148,7 @@ def main() -> None:
                 return (whole - one) / (steps - 1) * 1e6
 
             for name in names:
-                tolerance = name.rsplit(" ", 1)[-1] if "CVODE" in name else "1e-10"
+                tolerance = "1e-06" if "CVODE 1e-06" in name else "1e-10"
                 us = per_step(name)
                 whole = min(seconds[(name, STOP)]) * 1e3
                 calls = f"{derivative_calls(path, *settings[name]):.1f}" if name in settings else "-"
