@@ -14,7 +14,7 @@ from cosim.core.errors import ConfigurationError
 from cosim.engine.system import ComponentSpec, Connection, SystemDescription, component_variables, flatten_parameters
 from cosim.io import schema
 
-__all__ = ["load_toml", "system_from_dict", "system_from_table"]
+__all__ = ["load_toml", "resolve_fmu", "system_from_dict", "system_from_table"]
 
 
 def load_toml(path: Path) -> dict[str, Any]:
@@ -70,7 +70,8 @@ def _expand_end(text: str, components: Mapping[str, ComponentSpec], where: str,
     return [(instance, name) for name in elements]
 
 
-def _resolve_fmu(text: str, source: str) -> Path:
+def resolve_fmu(text: str, source: str) -> Path:
+    """An FMU path of a system file, relative to that file."""
     fmu = Path(text).expanduser()
     if not fmu.is_absolute() and source and not source.startswith("<"):
         fmu = Path(source.split(" (case ")[0]).parent / fmu
@@ -105,7 +106,7 @@ def system_from_table(table: schema.SystemTable, source: str) -> SystemDescripti
             problems.append(f"{source}: components.{name} needs exactly one of 'model' or 'fmu'")
             continue
         spec = ComponentSpec(name=name, model=entry.model,
-                             fmu=_resolve_fmu(entry.fmu, source) if entry.fmu is not None else None,
+                             fmu=resolve_fmu(entry.fmu, source) if entry.fmu is not None else None,
                              interface=entry.interface or "cs", feedthrough=entry.feedthrough)
         try:
             if spec.model is not None:

@@ -278,12 +278,26 @@ class Overrides:
                 if getattr(self, key) is not None:
                     experiment[key] = getattr(self, key)
         if self.interface is not None:
-
             for table in components.values():
                 kind = getattr(models().get(table.get("model")), "kind", None) if isinstance(table, dict) else None
-                if kind == "plant":
+                if kind == "plant" or (isinstance(table, dict) and _external_plant(table, where, self.interface)):
                     table["interface"] = self.interface
         return data
+
+
+def _external_plant(table: Mapping[str, Any], where: str, interface: str) -> bool:
+    """Whether ``table`` is an external FMU with continuous states (what ``--interface``
+    calls a plant) that offers ``interface``; an unreadable one is left for the checks."""
+    from cosim.engine.fmu_info import read_fmu
+    from cosim.io.system_file import resolve_fmu
+
+    if not isinstance(table.get("fmu"), str):
+        return False
+    try:
+        info = read_fmu(resolve_fmu(table["fmu"], where))
+    except ConfigurationError:
+        return False
+    return info.continuous_states > 0 and interface in info.interfaces
 
 
 @dataclass(frozen=True)
