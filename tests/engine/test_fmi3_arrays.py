@@ -122,3 +122,29 @@ def test_one_element_of_an_array_input_connected_leaves_the_others_at_their_star
         x1, x2 = f @ x1 + g @ np.array([1.0, 2.0]), f @ x2 + g @ np.array([1.0, x1[0]])
     np.testing.assert_allclose(series[["ss1.x[1]", "ss1.x[2]", "ss2.x[1]", "ss2.x[2]"]].to_numpy(),
                                np.array(expected), rtol=0, atol=1e-10)
+
+
+def test_arrays_of_three_types_through_fmi3_co_simulation_against_fmpy(tmp_path):
+    """Our stateless C gain (FMI 3.0 CS): y = K u (Float64[2]), n_out = 2 n_in (Int32[2]),
+    positive = u > 0 (Boolean[2]); g1's arrays drive g2's whole."""
+    from fmpy import simulate_fmu
+
+    path = c_fmu("gain", 3)
+    scenario = tmp_path / "gain.toml"
+    scenario.write_text(f'[experiment]\nstep = {STEP}\nstop_time = 0.1\n'
+                        f'[components.g1]\nfmu = "{path}"\nparameters = {{ K = [[1.0, 2.0], [3.0, 4.0]] }}\n'
+                        f'[components.g2]\nfmu = "{path}"\n'
+                        '[connections]\n"g1.y" = "g2.u"\n"g1.n_out" = "g2.n_in"\n')
+    series = robocosim.run(scenario, out=tmp_path / "out")["run"].timeseries
+    assert series["g1.n_out[1]"].dtype == "Int64" and series["g2.positive[2]"].dtype == "boolean"
+    last = series.iloc[-1]
+    assert [last[f"g1.y[{i}]"] for i in (1, 2)] == [-3.0, -5.0]  # [[1, 2], [3, 4]] @ [1, -2]
+    assert [last[f"g2.y[{i}]"] for i in (1, 2)] == [-3.0, -5.0]  # K = I
+    assert [last[f"g1.n_out[{i}]"] for i in (1, 2)] == [6, -8] and [last[f"g2.n_out[{i}]"] for i in (1, 2)] == [12, -16]
+    assert [last[f"g1.positive[{i}]"] for i in (1, 2)] == [True, False]
+    assert [last[f"g2.positive[{i}]"] for i in (1, 2)] == [False, False]
+    reference = simulate_fmu(str(path), stop_time=0.1, output_interval=STEP, start_values={"K": [1.0, 2.0, 3.0, 4.0]})
+    np.testing.assert_array_equal(series[["g1.y[1]", "g1.y[2]"]].to_numpy(), reference["y"])
+    np.testing.assert_array_equal(series[["g1.n_out[1]", "g1.n_out[2]"]].to_numpy(dtype=int), reference["n_out"])
+    np.testing.assert_array_equal(series[["g1.positive[1]", "g1.positive[2]"]].to_numpy(dtype=bool),
+                                  reference["positive"])

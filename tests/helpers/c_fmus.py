@@ -143,6 +143,19 @@ class ModelSpec:
     enumerations: tuple[tuple[str, tuple[str, ...]], ...] = ()
     fmi_versions: tuple[int, ...] = (2, 3)
     fmi2_interfaces: tuple[str, ...] = ("me",)  # "cs" too: a stateless model's fmi2DoStep moves the time
+    fmi3_interfaces: tuple[str, ...] = ("me",)  # likewise for fmi3DoStep
+
+
+def _gain() -> list[Variable]:
+    return [
+        Variable("K", 1, causality="parameter", variability="tunable", start="1 0 0 1", dimensions=(2, 2)),
+        Variable("u", 5, causality="input", start="1 -2", dimensions=(2,)),
+        Variable("y", 7, causality="output", dimensions=(2,), dependencies="5"),
+        Variable("n_in", 9, "Integer", "input", "discrete", start="3 -4", fmi3_type="Int32", dimensions=(2,)),
+        Variable("n_out", 11, "Integer", "output", "discrete", fmi3_type="Int32", dimensions=(2,),
+                 dependencies="9"),
+        Variable("positive", 13, "Boolean", "output", "discrete", dimensions=(2,), dependencies="5"),
+    ]
 
 
 def _ticker() -> list[Variable]:
@@ -162,6 +175,7 @@ MODELS: dict[str, ModelSpec] = {
     "two_indicators": ModelSpec("two_indicators.c", tuple(_two_indicators()), indicators=(13, 14)),
     "feedthrough": ModelSpec("feedthrough.c", tuple(_feedthrough()),
                              enumerations=(("Mode", ("off", "slow", "fast")),), fmi2_interfaces=("me", "cs")),
+    "gain": ModelSpec("gain.c", tuple(_gain()), fmi_versions=(3,), fmi3_interfaces=("cs",)),
     "ticker": ModelSpec("ticker.c", tuple(_ticker()), enumerations=(("Mode", ("off", "slow", "fast")),),
                         fmi_versions=(2,), fmi2_interfaces=("cs",)),
     "state_space": ModelSpec("state_space.c", tuple(_state_space()), fmi_versions=(3,)),
@@ -227,8 +241,11 @@ def _fmi3_description(name: str, spec: ModelSpec) -> str:
         '<?xml version="1.0" encoding="UTF-8"?>',
         f'<fmiModelDescription fmiVersion="3.0" modelName="{name}" instantiationToken="{{robocosim-test-{name}}}" '
         'generationTool="robocosim tests (C)">',
-        f'  <ModelExchange modelIdentifier="{name}" needsCompletedIntegratorStep="true"/>',
     ]
+    if "me" in spec.fmi3_interfaces:
+        lines.append(f'  <ModelExchange modelIdentifier="{name}" needsCompletedIntegratorStep="true"/>')
+    if "cs" in spec.fmi3_interfaces:
+        lines.append(f'  <CoSimulation modelIdentifier="{name}" canHandleVariableCommunicationStepSize="true"/>')
     if spec.enumerations:
         lines.append("  <TypeDefinitions>")
         for type_name, items in spec.enumerations:

@@ -1,4 +1,5 @@
-/* FMI 3.0 model exchange on top of model.h (robocosim's C test FMUs). An array variable's
+/* FMI 3.0 model exchange on top of model.h (robocosim's C test FMUs), and co-simulation for
+ * the stateless models (fmi3DoStep only moves the time; outputs are computed when read). An array variable's
  * elements sit in consecutive slots from its value reference (row-major, as FMI 3.0 serializes). */
 #include <stdlib.h>
 #include <string.h>
@@ -124,16 +125,24 @@ SETTER(fmi3SetUInt64, fmi3UInt64, i, long long)
 
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[],
                           size_t nvalues) {
+    size_t j = 0;
     model_calculate(&INSTANCE->m);
-    (void)nvalues;
-    for (size_t k = 0; k < nvr; k++) values[k] = INSTANCE->m.b[vr[k]] != 0;
+    for (size_t k = 0; k < nvr; k++) {
+        size_t size = model_size(vr[k]);
+        if (vr[k] + size > MAX_SLOTS || j + size > nvalues) return fmi3Error;
+        for (size_t e = 0; e < size; e++) values[j++] = INSTANCE->m.b[vr[k] + e] != 0;
+    }
     return fmi3OK;
 }
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Boolean values[], size_t nvalues) {
-    (void)nvalues;
-    for (size_t k = 0; k < nvr; k++) INSTANCE->m.b[vr[k]] = values[k] ? 1 : 0;
+    size_t j = 0;
+    for (size_t k = 0; k < nvr; k++) {
+        size_t size = model_size(vr[k]);
+        if (vr[k] + size > MAX_SLOTS || j + size > nvalues) return fmi3Error;
+        for (size_t e = 0; e < size; e++) INSTANCE->m.b[vr[k] + e] = values[j++] ? 1 : 0;
+    }
     return fmi3OK;
 }
 
@@ -225,4 +234,29 @@ fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *n) {
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *n) {
     (void)instance; *n = (size_t)MODEL_NX; return fmi3OK;
+}
+
+/* -- co-simulation (stateless models) ------------------------------------------------------- */
+
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3String resources,
+                                         fmi3Boolean visible, fmi3Boolean logging, fmi3Boolean eventModeUsed,
+                                         fmi3Boolean earlyReturnAllowed, const fmi3ValueReference required[],
+                                         size_t nRequired, fmi3InstanceEnvironment environment,
+                                         fmi3LogMessageCallback logger, fmi3IntermediateUpdateCallback update) {
+    (void)eventModeUsed; (void)earlyReturnAllowed; (void)required; (void)nRequired; (void)update;
+    if (MODEL_NX != 0 || MODEL_NZ != 0) return NULL;
+    return fmi3InstantiateModelExchange(name, token, resources, visible, logging, environment, logger);
+}
+
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h, fmi3Boolean noSetPrior,
+                      fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminate, fmi3Boolean *earlyReturn,
+                      fmi3Float64 *lastSuccessfulTime) {
+    (void)noSetPrior;
+    INSTANCE->m.time = t + h;
+    model_calculate(&INSTANCE->m);
+    *eventHandlingNeeded = fmi3False;
+    *terminate = fmi3False;
+    *earlyReturn = fmi3False;
+    *lastSuccessfulTime = t + h;
+    return fmi3OK;
 }
