@@ -117,3 +117,25 @@ def test_a_type_mismatch_in_a_connection_is_one_line_before_running(tmp_path, ca
     assert code == 2
     assert message in err and err.count("\n") == 0
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_feedthrough_records_every_type_as_fmpy_does(tmp_path, version):
+    """One feedthrough, model exchange, inputs at their start values and parameters set:
+    each typed output column as fmpy's simulate_fmu records it."""
+    from fmpy import simulate_fmu
+
+    path = c_fmu("feedthrough", version)
+    scenario = tmp_path / "ft.toml"
+    scenario.write_text(f'[experiment]\nstep = {STEP}\nstop_time = 0.1\n[components.ft]\nfmu = "{path}"\n'
+                        'interface = "me"\nparameters = { offset = 5, invert = false }\n')
+    series = robocosim.run(scenario, out=tmp_path / "out")["run"].timeseries
+    reference = simulate_fmu(str(path), fmi_type="ModelExchange", stop_time=0.1, output_interval=STEP,
+                             start_values={"offset": 5, "invert": False}, record_events=False)
+    names = [n for n in reference.dtype.names if n not in ("time", "updates", "y_text")]
+    assert {"y_int", "y_i8", "y_u16", "y_i64", "y_bool", "y_mode", "y_real", "y_f32"} <= set(names)
+    for name in names:
+        ours = series[f"ft.{name}"]
+        ours = ours.astype(int) if isinstance(ours.dtype, pd.CategoricalDtype) else ours
+        np.testing.assert_array_equal(ours.to_numpy(dtype=float), reference[name].astype(float), err_msg=name)
+    assert series["ft.y_int"].iloc[-1] == 5 and not series["ft.y_bool"].iloc[-1]  # 0 + offset; False xor False
