@@ -287,6 +287,12 @@ def _check_component(spec: ComponentSpec, where: str, problems: list[str]) -> No
         return
     parameters = {n: v for n, v in variables.items() if v.causality == "parameter"}
     for name in spec.parameters:
+        if name in variables and variables[name].causality == "input":
+            if spec.model is not None:
+                problems.append(f"{where}: {spec.name}.{name} is an input of {spec.model}: its value comes from a "
+                                "connection (start values of inputs are set for external FMUs)")
+                return
+            continue  # an external FMU's input: its start value, set before initialisation
         if name not in parameters:
             valid = sorted({v.owner for v in parameters.values()})
             problems.append(
@@ -388,6 +394,12 @@ def _check_connections(system: SystemDescription, problems: list[str]) -> None:
                 f"{where}: connection {connection}: a factor or offset applies to Real variables only "
                 f"({'.'.join(connection.target)} is {kinds[1]})")
             ok = False
+        instance, variable = connection.target
+        if ok and instance in system.components and variable in system.components[instance].parameters:
+            problems.append(
+                f"{where}: input {'.'.join(connection.target)} is connected from {'.'.join(connection.source)} "
+                "and given a start value in parameters; the connection sets it (drop one)")
+            ok = False
         if ok and connection.target in driven:
             problems.append(
                 f"{where}: input {'.'.join(connection.target)} is connected twice: "
@@ -422,7 +434,7 @@ def _shape_of(names: list[str]) -> tuple[int, ...] | None:
 def flatten_parameters(instance: str, values: dict[str, Any], variables: dict[str, VariableSpec],
                         where: str, problems: list[str]) -> dict[str, Any]:
     """Expand base-name, vector and matrix values to FMI scalar names."""
-    parameters = [n for n, v in variables.items() if v.causality == "parameter"]
+    parameters = [n for n, v in variables.items() if v.causality in ("parameter", "input")]  # inputs: start values
     elements: dict[str, list[str]] = {}
     for name in parameters:
         try:
@@ -438,7 +450,7 @@ def flatten_parameters(instance: str, values: dict[str, Any], variables: dict[st
             problems.append(f"{where}: {instance}.{key} is a structural parameter (it sizes arrays): robocosim "
                             f"reads it at its start value {variables[key].start!r} and cannot set it "
                             "(that needs Configuration Mode)")
-        elif key in variables and variables[key].causality == "parameter" and not isinstance(value, list):
+        elif key in variables and variables[key].causality in ("parameter", "input") and not isinstance(value, list):
             flat[key] = value
         elif key in elements:
             names = elements[key]
@@ -468,8 +480,9 @@ def flatten_parameters(instance: str, values: dict[str, Any], variables: dict[st
         else:
             import difflib
 
-            near = difflib.get_close_matches(key, list(elements), n=1)
+            valid = [b for b, names in elements.items() if any(variables[n].causality == "parameter" for n in names)]
+            near = difflib.get_close_matches(key, valid, n=1)
             hint = f" (did you mean {near[0]!r}?)" if near else ""
             problems.append(
-                f"{where}: {instance} has no parameter {key!r}{hint}; valid: {', '.join(elements) or 'none'}")
+                f"{where}: {instance} has no parameter {key!r}{hint}; valid: {', '.join(valid) or 'none'}")
     return flat

@@ -139,3 +139,33 @@ def test_the_feedthrough_records_every_type_as_fmpy_does(tmp_path, version):
         ours = ours.astype(int) if isinstance(ours.dtype, pd.CategoricalDtype) else ours
         np.testing.assert_array_equal(ours.to_numpy(dtype=float), reference[name].astype(float), err_msg=name)
     assert series["ft.y_int"].iloc[-1] == 5 and not series["ft.y_bool"].iloc[-1]  # 0 + offset; False xor False
+
+
+@pytest.mark.parametrize("version, interface", [(2, "cs"), (2, "me"), (3, "me")])
+def test_start_values_of_unconnected_inputs_of_every_type_are_set(tmp_path, version, interface):
+    path = tmp_path / "start.toml"
+    path.write_text(f'[experiment]\nstep = {STEP}\nstop_time = 0.05\n[components.ft]\n'
+                    f'fmu = "{c_fmu("feedthrough", version)}"\ninterface = "{interface}"\n'
+                    'parameters = { u_int = 7, u_bool = true, u_mode = 3, u_text = "there", u_real = 1.5 }\n')
+    result = robocosim.run(path, out=tmp_path / "out")["run"]
+    last = result.timeseries.iloc[-1]
+    assert last["ft.y_int"] == 8 and not last["ft.y_bool"] and last["ft.y_mode"] == 3  # 7 + 1; true xor true
+    assert last["ft.y_real"] == 3.0 and last["ft.y_text"] == "hello:there"
+
+
+def test_a_connected_input_given_a_start_value_is_one_line(tmp_path, capsys):
+    path = scenario(tmp_path, 'parameters = { u_int = 7 }')  # ft.u_int is driven by ball.bounces
+    code = main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err.count("\n") == 0
+    assert "input ft.u_int is connected from ball.bounces and given a start value in parameters" in err
+
+
+def test_an_input_of_a_catalogue_model_takes_no_start_value(tmp_path, capsys):
+    path = tmp_path / "scara.toml"
+    path.write_text('[experiment]\nstep = 0.001\nstop_time = 0.01\n[components.plant]\nmodel = "scara"\n'
+                    'parameters = { "tau[1]" = 1.0 }\n')
+    code = main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err.count("\n") == 0
+    assert "plant.tau[1] is an input of scara: its value comes from a connection" in err
