@@ -40,6 +40,7 @@ import numpy as np
 
 from cosim.adapter.layout import VariableSpec
 from cosim.adapter.lazy import LazyEvaluation
+from cosim.engine.typed import ROW_TYPES as _ROW_TYPES
 from plant_models.base import Model
 
 __all__ = ["Component", "BufferedOutputs", "NativeComponent", "FmuCache", "STATUS_LABELS", "log_router"]
@@ -59,10 +60,19 @@ class Component(ABC):
     def __init__(self, name: str, variables: dict[str, VariableSpec]) -> None:
         self.name = name
         self.variables = variables
+        # Real outputs first (the FMU components' fast path reads them as one block), then the
+        # others the row carries (cosim.engine.typed)
         self.output_names = [n for n, v in variables.items() if v.causality == "output" and v.type == "Real"]
+        self.output_names += [n for n, v in variables.items() if v.causality == "output"
+                              and v.type not in ("Real", "String") and v.type in _ROW_TYPES]
         self.text_output_names = [n for n, v in variables.items() if v.causality == "output" and v.type == "String"]
         self.input_names: list[str] = []
         self.feedthrough = True
+
+    def record_strings(self) -> None:
+        """Carry the String outputs in the row too, last (an external FMU's; the master
+        calls this before ``start``)."""
+        self.output_names += [n for n in self.text_output_names if n not in self.output_names]
 
     def connect_inputs(self, names: list[str]) -> None:
         """Declare which inputs :meth:`set_inputs` will set, in that order."""

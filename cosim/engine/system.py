@@ -41,7 +41,7 @@ from cosim.adapter.layout import VariableSpec, variable_layout
 from cosim.core.catalog import get_model
 from cosim.core.errors import ConfigurationError
 from cosim.core.text import article
-from cosim.engine.fmu_info import check_interface, check_model_exchange, read_fmu
+from cosim.engine.fmu_info import check_clocks, check_interface, check_model_exchange, read_fmu
 from cosim.engine.ordering import feedthrough_of, schedule
 from cosim.engine.settings import ALGORITHMS, INTERFACES, SOLVERS, SolverSettings
 from plant_models.base import ParameterError, split_scalar_name
@@ -84,12 +84,15 @@ class ComponentSpec:
 class Connection:
     """Output ``source`` (instance, scalar variable) drives input ``target``:
     ``target = factor * source + offset`` (an SSP's LinearTransformation or unit conversion;
-    written ``"src" = { to = "dst", factor = 2.0 }`` in a system file)."""
+    written ``"src" = { to = "dst", factor = 2.0 }`` in a system file). ``convert``: an
+    Integer or Enumeration output drives a Real (or Float32) input with its value, which the
+    user asked for (``{ to = "dst", convert = true }``); never done without it."""
 
     source: tuple[str, str]
     target: tuple[str, str]
     factor: float = 1.0
     offset: float = 0.0
+    convert: bool = False
 
     @property
     def transformed(self) -> bool:
@@ -140,13 +143,23 @@ class SystemDescription:
         return component_variables(self.components[instance])
 
     def recorded_columns(self) -> dict[str, str]:
-        """``"<instance>.<variable>"`` of every Real output a run records -> its unit."""
+        """``"<instance>.<variable>"`` of every output a run records (Real, and the other
+        types the row carries: :mod:`cosim.engine.typed`) -> its unit."""
+        from cosim.engine.typed import ROW_TYPES
+
         columns = {}
-        for name in self.components:
+        for name, component in self.components.items():
             for variable, spec in self.variables(name).items():
-                if spec.causality == "output" and spec.type == "Real":
+                if spec.causality == "output" and spec.type in ROW_TYPES \
+                        and (spec.type != "String" or component.fmu is not None):  # an external FMU's strings
                     columns[f"{name}.{variable}"] = spec.unit
         return columns
+
+    def output_types(self) -> dict[str, str]:
+        """``"<instance>.<variable>"`` of every output, recorded or not -> its type
+        (``"Real"``, ``"Integer"``, ``"Boolean"``, ``"String"``, ...)."""
+        return {f"{name}.{variable}": spec.type for name in self.components
+                for variable, spec in self.variables(name).items() if spec.causality == "output"}
 
     def schedule(self) -> Any:
         """The master's evaluation order (:func:`cosim.engine.ordering.schedule`); raises on an
@@ -274,6 +287,12 @@ def _check_component(spec: ComponentSpec, where: str, problems: list[str]) -> No
         return
     parameters = {n: v for n, v in variables.items() if v.causality == "parameter"}
     for name in spec.parameters:
+        if name in variables and variables[name].causality == "input":
+            if spec.model is not None:
+                problems.append(f"{where}: {spec.name}.{name} is an input of {spec.model}: its value comes from a "
+                                "connection (start values of inputs are set for external FMUs)")
+                return
+            continue  # an external FMU's input: its start value, set before initialisation
         if name not in parameters:
             valid = sorted({v.owner for v in parameters.values()})
             problems.append(
@@ -293,12 +312,10 @@ def _check_component(spec: ComponentSpec, where: str, problems: list[str]) -> No
     elif spec.interface in INTERFACES:
         info = read_fmu(Path(spec.fmu))
         try:
+            check_clocks(info, f"{spec.name} ({Path(spec.fmu).name})")
             check_interface(spec.interface, info.interfaces, f"{spec.name} ({Path(spec.fmu).name})")
             if spec.interface == "me":
                 check_model_exchange(info, f"{spec.name} ({Path(spec.fmu).name})")
-                if info.fmi_version == "2.0":
-                    raise ConfigurationError(f"{spec.name} ({Path(spec.fmu).name}): the master integrates "
-                                             "FMI 3.0 model-exchange FMUs only; this one is FMI 2.0")
         except ConfigurationError as error:
             problems.append(f"{where}: {error}")
     if spec.interface not in INTERFACES:
@@ -306,11 +323,14 @@ def _check_component(spec: ComponentSpec, where: str, problems: list[str]) -> No
 
 
 def _check_connections(system: SystemDescription, problems: list[str]) -> None:
+    from cosim.engine.typed import ROW_TYPES, connection_kind
+
     where = system.source
     driven: dict[tuple[str, str], Connection] = {}
     told: set[tuple[str, str, str]] = set()  # (instance, port, problem): a vector's elements once
     for connection in system.connections:
         ok = True
+        kinds: list[str] = []
         for end, role in ((connection.source, "output"), (connection.target, "input")):
             instance, variable = end
             if instance not in system.components:
@@ -330,7 +350,8 @@ def _check_connections(system: SystemDescription, problems: list[str]) -> None:
                 continue
             spec = variables[variable]
             key = (instance, spec.owner, role)
-            if spec.causality != role or spec.type != "Real":
+            kinds.append(spec.type)
+            if spec.causality != role or spec.type not in ROW_TYPES:
                 ok = False
                 if key in told:
                     continue
@@ -340,11 +361,45 @@ def _check_connections(system: SystemDescription, problems: list[str]) -> None:
                     f"{where}: connection {connection}: {instance}.{variable} is {article(spec.causality)} "
                     f"{spec.causality}, not {article(role)} {role}")
                 ok = False
-            elif spec.type != "Real":
+            elif spec.type not in ROW_TYPES:
                 problems.append(
-                    f"{where}: connection {connection}: only Real variables can be connected "
-                    f"({instance}.{variable} is {spec.type})")
+                    f"{where}: connection {connection}: {spec.type} variables cannot be connected "
+                    f"({instance}.{variable} is {spec.type}; Real, Float32, Integer, Enumeration, Boolean and "
+                    "String can)")
                 ok = False
+                break  # one line per connection
+            elif spec.type == "String" and system.components[instance].fmu is None:
+                problems.append(
+                    f"{where}: connection {connection}: {instance}.{variable} is a String of a catalogue model; "
+                    "the master carries the Strings of external FMUs only")
+                ok = False
+                break
+        converting = ok and len(kinds) == 2 and connection_kind(kinds[0]) in ("Integer", "Enumeration") \
+            and connection_kind(kinds[1]) == "Real"
+        if ok and connection.convert and not converting:
+            problems.append(
+                f"{where}: connection {connection}: convert = true takes an Integer or Enumeration output to a "
+                f"Real input ({'.'.join(connection.source)} is {kinds[0]}, {'.'.join(connection.target)} is "
+                f"{kinds[1]})")
+            ok = False
+        elif ok and len(kinds) == 2 and connection_kind(kinds[0]) != connection_kind(kinds[1]) \
+                and not connection.convert:
+            hint = " (convert = true passes its value as a Real)" if converting else ""
+            problems.append(
+                f"{where}: connection {connection}: type mismatch: {'.'.join(connection.source)} is {kinds[0]}, "
+                f"{'.'.join(connection.target)} is {kinds[1]} (a connection joins variables of one kind){hint}")
+            ok = False
+        elif ok and (connection.factor, connection.offset) != (1.0, 0.0) and connection_kind(kinds[1]) != "Real":
+            problems.append(
+                f"{where}: connection {connection}: a factor or offset applies to Real variables only "
+                f"({'.'.join(connection.target)} is {kinds[1]})")
+            ok = False
+        instance, variable = connection.target
+        if ok and instance in system.components and variable in system.components[instance].parameters:
+            problems.append(
+                f"{where}: input {'.'.join(connection.target)} is connected from {'.'.join(connection.source)} "
+                "and given a start value in parameters; the connection sets it (drop one)")
+            ok = False
         if ok and connection.target in driven:
             problems.append(
                 f"{where}: input {'.'.join(connection.target)} is connected twice: "
@@ -366,10 +421,20 @@ def _check_size(system: SystemDescription, problems: list[str]) -> None:
             "(use a larger step or a shorter run)")
 
 
+def _shape_of(names: list[str]) -> tuple[int, ...] | None:
+    """The shape of an array from its element names (``A[1,1]`` .. ``A[2,3]``: (2, 3)); None
+    if they are not all ``base[i,j,...]``."""
+    try:
+        indices = [tuple(int(i) for i in n[n.index("[") + 1: n.rindex("]")].split(",")) for n in names]
+    except ValueError:
+        return None
+    return tuple(max(column) for column in zip(*indices)) if indices else None
+
+
 def flatten_parameters(instance: str, values: dict[str, Any], variables: dict[str, VariableSpec],
                         where: str, problems: list[str]) -> dict[str, Any]:
     """Expand base-name, vector and matrix values to FMI scalar names."""
-    parameters = [n for n, v in variables.items() if v.causality == "parameter"]
+    parameters = [n for n, v in variables.items() if v.causality in ("parameter", "input")]  # inputs: start values
     elements: dict[str, list[str]] = {}
     for name in parameters:
         try:
@@ -381,7 +446,11 @@ def flatten_parameters(instance: str, values: dict[str, Any], variables: dict[st
     for key, value in values.items():
         if isinstance(value, dict):
             problems.append(f"{where}: {instance}.{key}: a parameter value cannot be a table, got {value!r}")
-        elif key in variables and variables[key].causality == "parameter" and not isinstance(value, list):
+        elif key in variables and variables[key].causality == "structuralParameter":
+            problems.append(f"{where}: {instance}.{key} is a structural parameter (it sizes arrays): robocosim "
+                            f"reads it at its start value {variables[key].start!r} and cannot set it "
+                            "(that needs Configuration Mode)")
+        elif key in variables and variables[key].causality in ("parameter", "input") and not isinstance(value, list):
             flat[key] = value
         elif key in elements:
             names = elements[key]
@@ -400,14 +469,20 @@ def flatten_parameters(instance: str, values: dict[str, Any], variables: dict[st
                     kind = {1: "a vector", 2: "a matrix"}.get(dimensions, f"a {dimensions}-d array")
                     problems.append(f"{where}: {instance}.{key} is {kind}, got a {array.ndim}-d array {value!r}")
                     continue
+                shape = _shape_of(names)
+                if shape is not None and array.shape != shape:
+                    problems.append(f"{where}: {instance}.{key} is {' x '.join(map(str, shape))}, got "
+                                    f"{' x '.join(map(str, array.shape))} values {value!r}")
+                    continue
                 flat.update(zip(names, (v.item() if isinstance(v, np.generic) else v for v in array.ravel())))
             else:
                 flat.update((name, value) for name in names)
         else:
             import difflib
 
-            near = difflib.get_close_matches(key, list(elements), n=1)
+            valid = [b for b, names in elements.items() if any(variables[n].causality == "parameter" for n in names)]
+            near = difflib.get_close_matches(key, valid, n=1)
             hint = f" (did you mean {near[0]!r}?)" if near else ""
             problems.append(
-                f"{where}: {instance} has no parameter {key!r}{hint}; valid: {', '.join(elements) or 'none'}")
+                f"{where}: {instance} has no parameter {key!r}{hint}; valid: {', '.join(valid) or 'none'}")
     return flat

@@ -278,12 +278,26 @@ class Overrides:
                 if getattr(self, key) is not None:
                     experiment[key] = getattr(self, key)
         if self.interface is not None:
-
             for table in components.values():
                 kind = getattr(models().get(table.get("model")), "kind", None) if isinstance(table, dict) else None
-                if kind == "plant":
+                if kind == "plant" or (isinstance(table, dict) and _external_plant(table, where, self.interface)):
                     table["interface"] = self.interface
         return data
+
+
+def _external_plant(table: Mapping[str, Any], where: str, interface: str) -> bool:
+    """Whether ``table`` is an external FMU with continuous states (what ``--interface``
+    calls a plant) that offers ``interface``; an unreadable one is left for the checks."""
+    from cosim.engine.fmu_info import read_fmu
+    from cosim.io.system_file import resolve_fmu
+
+    if not isinstance(table.get("fmu"), str):
+        return False
+    try:
+        info = read_fmu(resolve_fmu(table["fmu"], where))
+    except ConfigurationError:
+        return False
+    return info.continuous_states > 0 and interface in info.interfaces
 
 
 @dataclass(frozen=True)
@@ -322,6 +336,22 @@ class Scenario:
                 needed.add(name)
                 name = self.cases[name].carry_from
         return [name for name in self.cases if name in needed]
+
+
+_NUMERIC = ("Real", "Float32", "Integer", "Enumeration")
+
+
+def _non_numeric(item: Tracking, types: Mapping[str, str], where: str) -> list[str]:
+    """A problem for each signal, reference or control of ``item`` that is a Boolean, String
+    or Binary output (metrics and claims take numbers; a saturation flag may be Boolean)."""
+    problems = []
+    for role, name in (("signal", item.signal), ("reference", item.reference), ("control", item.control)):
+        kinds = {t for c, t in types.items() if name is not None and (c == name or c.startswith(name + "["))}
+        wrong = sorted(kinds - set(_NUMERIC))
+        if wrong:
+            problems.append(f"{where}: tracking {item.signal}: {role} {name!r} is a {wrong[0]} output; metrics "
+                            f"apply to numeric signals ({', '.join(_NUMERIC)})")
+    return problems
 
 
 def is_ssp(path: Path) -> bool:
@@ -489,7 +519,12 @@ def _build(path: Path, data: dict[str, Any], table: schema.ScenarioFile, overrid
         columns = system.recorded_columns()
         found: list[str] = []
         case_problems = []
+        types = system.output_types()
         for item in tracking:
+            told = _non_numeric(item, types, label)
+            if told:
+                case_problems.extend(told)
+                continue
             try:
                 found.extend(row[0] for row in item.rows(columns, label))
             except ConfigurationError as error:

@@ -19,6 +19,7 @@ from cosim.core.errors import ConfigurationError
 from cosim.core.text import article
 from cosim.core.units import UnitError, parse_unit
 from cosim.engine.system import ComponentSpec, SystemDescription, component_variables
+from cosim.engine.typed import connection_kind
 from cosim.io.ssp.common import (
     BASE_UNITS,
     FMU_TYPE,
@@ -311,9 +312,10 @@ def read_ssp(path: str | os.PathLike, extract_dir: str | os.PathLike | None = No
         kind = element.get("type", FMU_TYPE)
         if kind != FMU_TYPE:
             raise ConfigurationError(f"{here}: component type {kind!r} is not supported (FMUs are)")
-        if element.get("implementation", "any") not in ("any", "CoSimulation"):
-            raise ConfigurationError(f"{here}: implementation {element.get('implementation')!r} is not supported "
-                                     "(co-simulation is)")
+        implementation = element.get("implementation", "any")
+        if implementation not in ("any", "CoSimulation", "ModelExchange"):
+            raise ConfigurationError(f"{here}: implementation {implementation!r} is not supported "
+                                     "(CoSimulation, ModelExchange and any are)")
         hint = _osp_step_hint(element)
         if hint is not None and base_step is not None and not math.isclose(hint, base_step, rel_tol=1e-9):
             raise ConfigurationError(f"{here}: step size hint {hint:g} s differs from the system step "
@@ -345,6 +347,8 @@ def read_ssp(path: str | os.PathLike, extract_dir: str | os.PathLike | None = No
         for pname, pkind, text, unit in _bindings(element, root, here):
             parameters[pname] = _parameter(variables, pname, pkind, text, unit, units, here)
         components[name] = {"fmu": str(fmu), "parameters": parameters}
+        if implementation == "ModelExchange":
+            components[name]["interface"] = "me"
 
     for pname, pkind, text, unit in _bindings(system, root, f"{where}: system"):
         owner = next((c for c in sorted(components, key=len, reverse=True) if pname.startswith(c + ".")), None)
@@ -403,8 +407,13 @@ def read_ssp(path: str | os.PathLike, extract_dir: str | os.PathLike | None = No
                     "(read with accept_transformations=True to apply it)")
             transformations.append(transformation)
         target = f"{end_e}.{end_c}"
-        connections.setdefault(f"{start_e}.{start_c}", []).append(
-            {"to": target, "factor": factor, "offset": offset} if reason else target)
+        kinds = [connection_kind(interfaces[e][c].type) for e, c in ((start_e, start_c), (end_e, end_c))]
+        # an Integer or Enumeration connector drawn to a Real one: the file asks for the value as a Real
+        convert = kinds[0] in ("Integer", "Enumeration") and kinds[1] == "Real"
+        entry: Any = {"to": target, "factor": factor, "offset": offset} if reason else target
+        if convert:
+            entry = {**entry, "convert": True} if isinstance(entry, dict) else {"to": target, "convert": True}
+        connections.setdefault(f"{start_e}.{start_c}", []).append(entry)
 
     annotation = _robocosim_annotation(document)
     experiment: dict[str, Any] = {"algorithm": annotation.get("algorithm", "jacobi")}
