@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import re
 import resource
 import signal
 import subprocess
@@ -91,17 +92,17 @@ def test_interrupt_saves_what_was_done(tmp_path, fmu_dir, backend, signum, statu
     try:
         wait_for(proc, "running long / b")
         time.sleep(1.0)
-        sent = time.monotonic()
         proc.send_signal(signum)
-        _, err = proc.communicate(timeout=30)
-        stopped_after = time.monotonic() - sent
+        _, err = proc.communicate(timeout=60)  # a hang guard, not a bound on promptness
     finally:
         proc.kill()
     assert proc.returncode == status, err
-    # promptly, not at the end of case b (minutes away); how promptly is measured, not asserted:
-    # benchmarks/interrupt_latency.py (a wall-clock bound here failed on a loaded machine)
-    assert stopped_after < 10.0
+    # promptly, not at the end of case b (300 s of simulated time, minutes away): told by where
+    # in simulated time it stopped; how promptly in wall time is measured, not asserted
+    # (benchmarks/interrupt_latency.py: wall-clock bounds here failed on a loaded machine)
     assert "interrupted at t = " in err and "in case b" in err, err
+    stopped_at = float(re.search(r"interrupted at t = ([0-9.e+-]+)", err).group(1))
+    assert stopped_at < 150.0, err
     assert "Traceback" not in err and "failed" not in err.lower() and "fatal" not in err.lower(), err
     saved = robocosim.load_result(out)
     assert saved["a"].status == "completed" and saved["b"].status == "interrupted"
@@ -148,10 +149,11 @@ def test_a_second_run_into_the_same_out_fails_at_start(tmp_path, fmu_dir):
                              env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         wait_for(first, "running long / a")
-        started = time.monotonic()
         second = subprocess.run(cli("run", str(scenario), "--out", str(out), "--backend", "native"),
-                                env=env, capture_output=True, text=True, timeout=60)
-        assert time.monotonic() - started < 10
+                                env=env, capture_output=True, text=True, timeout=120)
+        # it failed at its start, not after waiting for the first (no wall-clock bound: under
+        # load a CLI start alone can take seconds)
+        assert first.poll() is None, "the first run ended before the second gave up"
         assert second.returncode == 2, second.stderr
         lines = second.stderr.strip().splitlines()
         assert len(lines) == 1 and "being written by another robocosim run" in lines[0]
