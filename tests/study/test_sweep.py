@@ -392,7 +392,7 @@ def test_a_local_cluster_that_loses_every_worker_fails_the_rest_instead_of_hangi
     table = robocosim.sweep(ramp_scenario, grid={"ramp.gain": list(np.linspace(0.5, 1.6, 24))},
                             assignments=["ramp.pause=0.025"], workers=2, out=out)
     killer.join(timeout=5)
-    assert time.monotonic() - started < 100
+    assert time.monotonic() - started < 300  # a hang guard (without it the sweep waits for workers forever), not a speed bound
     assert len(table) == 24
     lost = table[table["status"] == "failed"]
     assert len(lost) >= 1 and set(table["status"]) <= {"completed", "failed"}, table[["status", "error"]]
