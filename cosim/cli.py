@@ -192,6 +192,45 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _calibrate(args: argparse.Namespace) -> int:
+    import shlex
+
+    from cosim.scenario import scenario_path
+    from cosim.study.calibration import calibrate
+    from cosim.study.calibration.journal import check_directory
+
+    name = scenario_path(args.scenario).stem
+    out = Path(args.out) if args.out else Path("results") / f"{name}.calibration.{args.name or 'calibration'}"
+    check_directory(out, args.resume)  # before loading: a bad --out costs nothing
+    command = shlex.join(["robocosim", *args.argv]) if args.argv is not None else ""
+    found = calibrate(args.scenario, args.name, parameters=args.param or None, fit=args.fit or None,
+                      validate=args.validate or None, method=args.method, budget=args.budget, seed=args.seed,
+                      workers=args.workers, scheduler=args.scheduler, out=out, resume=args.resume, plot=args.plot,
+                      progress=not args.quiet, backend=args.backend, fmu_dir=args.fmu_dir, assignments=args.set,
+                      ci=args.ci, command=command)
+    info = found.summary
+    print(f"{info['scenario']} / {info['name']}: {info['evaluations']} evaluations ({info['method']}, "
+          f"budget {info['budget']}, seed {info['seed']}), {info['wall_time_s']:.1f} s")
+    for target, value in found.values.items():
+        print(f"  {target} = {value:.6g}  (fitted)")
+    print(f"loss of the fitted figures: {found.loss_before:.4g} -> {found.loss:.4g}")
+    held = info["held_out_loss"]
+    if held["before"] is not None:
+        print(f"loss of the held-out figures: {held['before']:.4g} -> {held['after']:.4g} ({info['held_out_change']})")
+    figures = found.figures
+    if len(figures):
+        width = max(len(t) for t in figures["term"])
+        print(f"  {'figure':<{width}}  {'paper':>9}  {'before':>10}  {'after':>10}")
+        for _, row in figures.iterrows():
+            tag = "" if row["role"] == "fitted" else f"  [held out, {row['scenario']}]"
+            print(f"  {row['term']:<{width}}  {row['paper']:>9}  {row['ours_before']:>10.4g}  "
+                  f"{row['ours_after']:>10.4g}{tag}")
+    if args.plot:
+        print(f"plots: {out / 'loss.png'}" + (f", {out / 'landscape.png'}" if (out / "landscape.png").exists() else ""))
+    print(f"files: {out / 'calibration.json'}, {out / 'evaluations.parquet'}, {out / 'figures.csv'}")
+    return 0
+
+
 def _export_ssp(args: argparse.Namespace) -> int:
     from cosim.ssp import export_scenario_ssp
 
@@ -328,6 +367,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", action="store_true", help="also write sweep.png")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_sweep)
+
+    p = sub.add_parser("calibrate", help="fit unknown parameters to some cases' paper figures and test them on "
+                                         "held-out cases (docs/calibration.md)")
+    p.add_argument("scenario", help="scenario name or .toml file")
+    p.add_argument("name", nargs="?", help="a calibration of the scenario ([calibrations.NAME] table); "
+                                           "the options replace its entries")
+    p.add_argument("--param", action="append", default=[], metavar="INST.PARAM~[LO, HI]",
+                   help="an unknown and its range (repeatable): ctl.GE~[0.5, 2], dist.power_scale~log[1e-4, 1], "
+                        "plant.k[2]~[..], ctl.model_scale~[0.8, 1.2]")
+    p.add_argument("--fit", action="append", default=[], metavar="CASE",
+                   help="a case whose paper figures are fitted (repeatable)")
+    p.add_argument("--validate", action="append", default=[], metavar="[SCENARIO:]CASE",
+                   help="a held-out case, run before and after (repeatable)")
+    p.add_argument("--method", choices=("differential-evolution", "least-squares", "nelder-mead"),
+                   help="search method (default: differential-evolution, then a least-squares polish)")
+    p.add_argument("--budget", type=int, help="evaluations of the search (default: the table's, else 120)")
+    p.add_argument("--seed", type=int, help="seed of the search (default: the table's, else 0)")
+    p.add_argument("--ci", action="store_true", help="the table's short form (its ci_budget)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, help="local worker processes (default: one per core; 0: no Dask)")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://host:8786)")
+    p.add_argument("--set", action="append", default=[], metavar="INST.PARAM=VALUE",
+                   help="override a parameter in every run (repeatable)")
+    p.add_argument("--backend", choices=("fmu", "native"), default="fmu",
+                   help="run the FMUs (default) or the same models natively")
+    p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
+    p.add_argument("--out", help="calibration directory (default: results/<scenario>.calibration.<name>)")
+    p.add_argument("--resume", action="store_true", help="go on with the journal in --out (no point is run twice)")
+    p.add_argument("--plot", action="store_true", help="also write loss.png and, for 1-2 unknowns, landscape.png")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_calibrate)
 
     p = sub.add_parser("export-ssp", help="write one case of a scenario as an SSP 1.0 archive for other engines")
     p.add_argument("scenario", help="scenario name or .toml file")

@@ -24,7 +24,7 @@ from cosim.metrics import METRIC_COLUMNS
 
 __all__ = [
     "ScenarioFile", "SystemTable", "CaseTable", "ComponentTable", "ExperimentTable", "TrackingTable",
-    "ClaimTable", "ClaimSideTable", "FigureTable", "ReportTable", "ConnectionTarget", "SweepTable", "SweepPlotTable", "parse", "ALGORITHMS", "CLAIM_OPS", "INTERFACES", "SOLVERS",
+    "ClaimTable", "ClaimSideTable", "FigureTable", "ReportTable", "ConnectionTarget", "SweepTable", "SweepPlotTable", "CalibrationTable", "parse", "ALGORITHMS", "CLAIM_OPS", "INTERFACES", "SOLVERS",
 ]
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -211,6 +211,28 @@ class SweepTable(_Table):
     plot: SweepPlotTable = Field(default_factory=SweepPlotTable)
 
 
+class CalibrationTable(_Table):
+    """``[calibrations.NAME]``: unknowns fitted to some cases' paper figures and tested on others
+    (:mod:`cosim.study.calibration`). ``parameters`` maps ``INSTANCE.NAME`` to its range,
+    ``"[low, high]"`` or ``"log[low, high]"``; ``validate`` names ``CASE`` or ``SCENARIO:CASE``;
+    ``recorded`` is the directory of the recorded full run, relative to the scenario file."""
+
+    title: str | None = None
+    description: str = ""
+    parameters: dict[str, str]
+    fit: list[str]
+    held_out: list[str] = Field(default_factory=list, alias="validate")
+    method: str = "differential-evolution"
+    budget: int = 120
+    ci_budget: int | None = None
+    seed: int = 0
+    popsize: int = 8
+    star: dict[Metric, str] = Field(default_factory=dict)  # type: ignore[valid-type]
+    case_weights: dict[str, float] = Field(default_factory=dict)
+    metric_weights: dict[Metric, float] = Field(default_factory=dict)  # type: ignore[valid-type]
+    recorded: str | None = None
+
+
 class ScenarioFile(_Table):
     """A scenario file: a system plus tracking, cases, the paper's figures and claims."""
 
@@ -227,6 +249,7 @@ class ScenarioFile(_Table):
     paper: PaperTable = Field(default_factory=dict)
     claims: list[ClaimTable] = Field(default_factory=list)
     sweeps: dict[str, SweepTable] = Field(default_factory=dict)
+    calibrations: dict[str, CalibrationTable] = Field(default_factory=dict)
 
 
 # -- error messages ------------------------------------------------------------------------

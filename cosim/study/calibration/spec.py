@@ -36,9 +36,10 @@ if TYPE_CHECKING:
 __all__ = ["ParameterRange", "CaseRef", "CalibrationSpec", "CalibrationPlan", "PlannedCase", "parse_parameter",
            "parse_case_ref", "spec_from_table", "plan_calibration", "METHODS", "DEFAULT_BUDGET", "DEFAULT_POPSIZE"]
 
-#: search methods: differential evolution (global, population evaluated in parallel, then a
-#: L-BFGS-B polish within the budget left), Nelder-Mead (local, from the scenario's values)
-METHODS = ("differential-evolution", "nelder-mead")
+#: search methods: differential evolution (global, each generation's population evaluated in
+#: parallel, then a least-squares polish with the budget left), least squares (local
+#: trust-region Gauss-Newton from the scenario's values), Nelder-Mead (local, derivative-free)
+METHODS = ("differential-evolution", "least-squares", "nelder-mead")
 #: evaluations by default (a point = every fitted case run once)
 DEFAULT_BUDGET = 120
 #: population members per unknown of differential evolution
@@ -190,7 +191,7 @@ def spec_from_table(name: str, table: Any) -> CalibrationSpec:
     for target, text in table.parameters.items():
         parameters.append(parse_parameter(f"{target}~{text}"))
     return CalibrationSpec(
-        parameters=tuple(parameters), fit=tuple(table.fit), validate=tuple(parse_case_ref(v) for v in table.validate),
+        parameters=tuple(parameters), fit=tuple(table.fit), validate=tuple(parse_case_ref(v) for v in table.held_out),
         name=name, title=table.title or name, description=table.description, method=table.method,
         budget=table.budget, seed=table.seed, popsize=table.popsize, star=dict(table.star),
         case_weights=dict(table.case_weights), metric_weights=dict(table.metric_weights))
