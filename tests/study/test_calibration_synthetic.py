@@ -75,6 +75,12 @@ reference = "ref.q_ref[3]"
 components.force.parameters = {{ offset = [{CHECK_FORCE}, {CHECK_FORCE}, {CHECK_FORCE}] }}
 [cases.check.paper]
 "*" = {{ overshoot_pct = {check['overshoot_pct']!r}, rise_time_s = {check['rise_time_s']!r} }}
+[cases.bare]
+title = "no paper figure"
+[cases.fit_copy]
+title = "the fitted case again, other figures"
+[cases.fit_copy.paper]
+"*" = {{ rise_time_s = 0.1 }}
 [calibrations.stiffness_damping]
 title = "k and c of the axes from the fitted case"
 parameters = {{ "plant.k" = "log[50, 1000]", "plant.c" = "[1, 40]" }}
