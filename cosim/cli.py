@@ -207,7 +207,7 @@ def _calibrate(args: argparse.Namespace) -> int:
                       validate=args.validate or None, method=args.method, budget=args.budget, seed=args.seed,
                       workers=args.workers, scheduler=args.scheduler, out=out, resume=args.resume, plot=args.plot,
                       progress=not args.quiet, backend=args.backend, fmu_dir=args.fmu_dir, assignments=args.set,
-                      ci=args.ci, command=command)
+                      stop_time=args.stop_time, ci=args.ci, command=command)
     info = found.summary
     print(f"{info['scenario']} / {info['name']}: {info['evaluations']} evaluations ({info['method']}, "
           f"budget {info['budget']}, seed {info['seed']}), {info['wall_time_s']:.1f} s")
@@ -385,6 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--budget", type=int, help="evaluations of the search (default: the table's, else 120)")
     p.add_argument("--seed", type=int, help="seed of the search (default: the table's, else 0)")
     p.add_argument("--ci", action="store_true", help="the table's short form (its ci_budget)")
+    p.add_argument("--stop-time", type=float, help="stop every run at T s (a quick check, not the papers' runs)")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, help="local worker processes (default: one per core; 0: no Dask)")
     where.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://host:8786)")

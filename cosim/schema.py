@@ -215,7 +215,7 @@ class CalibrationTable(_Table):
     """``[calibrations.NAME]``: unknowns fitted to some cases' paper figures and tested on others
     (:mod:`cosim.study.calibration`). ``parameters`` maps ``INSTANCE.NAME`` to its range,
     ``"[low, high]"`` or ``"log[low, high]"``; ``validate`` names ``CASE`` or ``SCENARIO:CASE``;
-    ``recorded`` is the directory of the recorded full run, relative to the scenario file."""
+    ``budget`` is the full run's, ``ci_budget`` its short form's (``robocosim calibrate --ci``)."""
 
     title: str | None = None
     description: str = ""
@@ -230,7 +230,6 @@ class CalibrationTable(_Table):
     star: dict[Metric, str] = Field(default_factory=dict)  # type: ignore[valid-type]
     case_weights: dict[str, float] = Field(default_factory=dict)
     metric_weights: dict[Metric, float] = Field(default_factory=dict)  # type: ignore[valid-type]
-    recorded: str | None = None
 
 
 class ScenarioFile(_Table):

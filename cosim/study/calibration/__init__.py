@@ -59,7 +59,8 @@ def plan(scenario: str | Path, name: str | None = None, *, parameters: Sequence[
          fit: Sequence[str] | None = None, validate: Sequence[str] | None = None, method: str | None = None,
          budget: int | None = None, seed: int | None = None, popsize: int | None = None, ci: bool = False,
          star: Mapping[str, str] | None = None, backend: str = "fmu", fmu_dir: str | Path | None = None,
-         assignments: Sequence[str] | None = None) -> CalibrationPlan:
+         assignments: Sequence[str] | None = None, stop_time: float | None = None,
+         step: float | None = None) -> CalibrationPlan:
     """A checked calibration of ``scenario`` (its ``[calibrations.NAME]`` table, with any option
     given here replacing the table's); see :func:`calibrate`. ``ci`` takes the table's
     ``ci_budget`` (its short form) as the budget."""
@@ -89,9 +90,10 @@ def plan(scenario: str | Path, name: str | None = None, *, parameters: Sequence[
     problems = spec.problems()
     if problems:  # before a scenario is loaded
         raise ConfigurationError.from_problems(problems)
-    loaded = load_scenario(scenario, assignments=assignments)
+    overrides = dict(assignments=assignments, stop_time=stop_time, step=step)
+    loaded = load_scenario(scenario, **overrides)
     return plan_calibration(loaded, spec, backend=backend, fmu_dir=fmu_dir,
-                            load=lambda other: load_scenario(other, assignments=assignments))
+                            load=lambda other: load_scenario(other, **overrides))
 
 
 def calibrate(scenario: str | Path, name: str | None = None, *,
@@ -101,7 +103,8 @@ def calibrate(scenario: str | Path, name: str | None = None, *,
               star: Mapping[str, str] | None = None, workers: int | None = None, scheduler: str | None = None,
               out: str | Path | None = None, resume: bool = False, plot: bool = False, progress: bool = False,
               backend: str = "fmu", fmu_dir: str | Path | None = None, assignments: Sequence[str] | None = None,
-              ci: bool = False, command: str | None = None) -> CalibrationResult:
+              stop_time: float | None = None, step: float | None = None, ci: bool = False,
+              command: str | None = None) -> CalibrationResult:
     """Fit unknowns of ``scenario`` to its paper's figures of some cases; test them on others.
 
     Parameters
@@ -137,8 +140,11 @@ def calibrate(scenario: str | Path, name: str | None = None, *,
         Go on with the journal in ``out``.
     plot : bool
         Draw loss.png and, for one or two unknowns, landscape.png into ``out``.
-    backend, fmu_dir, assignments
-        As for :func:`cosim.runner.run_scenario` (``assignments``: ``--set`` for every case).
+    backend, fmu_dir, assignments, stop_time, step
+        As for :func:`cosim.runner.run_scenario`, for every case run (``assignments``: ``--set``;
+        a shorter ``stop_time`` makes a quick check, not the paper's experiment).
+    ci : bool
+        The table's short form: its ``ci_budget`` as the budget.
 
     Returns
     -------
@@ -153,7 +159,7 @@ def calibrate(scenario: str | Path, name: str | None = None, *,
     """
     checked = plan(scenario, name, parameters=parameters, fit=fit, validate=validate, method=method, budget=budget,
                    seed=seed, popsize=popsize, star=star, backend=backend, fmu_dir=fmu_dir, assignments=assignments,
-                   ci=ci)
+                   stop_time=stop_time, step=step, ci=ci)
     return run_calibration(checked, out=out, workers=workers, scheduler=scheduler, resume=resume,
                            progress=progress, plot=plot, command=command)
 

@@ -203,7 +203,8 @@ def term_value(term: LossTerm, metrics: Mapping[str, Mapping[str, float]]) -> fl
 
     ``metrics`` is ``{signal: {metric: value}}`` of the term's case (:func:`metrics_of`).
     """
-    values = [float(metrics.get(signal, {}).get(term.metric, math.nan)) for signal in term.signals]
+    found = [(metrics.get(signal) or {}).get(term.metric) for signal in term.signals]
+    values = [math.nan if v is None else float(v) for v in found]  # None: NaN as JSON writes it
     if any(not math.isfinite(v) for v in values) or not values:
         return math.nan
     if term.aggregate in (None, "max"):

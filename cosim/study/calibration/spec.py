@@ -46,12 +46,13 @@ DEFAULT_BUDGET = 120
 DEFAULT_POPSIZE = 8
 #: significant digits of a point's values (what is run is what the key names)
 DIGITS = 12
-_RANGE = re.compile(r"^\s*(?P<target>[^~\s]+)\s*~\s*(?P<log>log)?\s*\[(?P<inner>[^\]]*)\]\s*$")
+_RANGE = re.compile(r"^\s*(?P<target>[^~]+?)\s*~\s*(?P<log>log)?\s*\[(?P<inner>[^\]]*)\]\s*$")
 
 
 @dataclass(frozen=True)
 class ParameterRange:
-    """An unknown: what it sets (``INSTANCE.NAME``) and the range searched.
+    """An unknown: what it sets (``INSTANCE.NAME``, or several joined by ``+`` that take the
+    same value: ``plant.k1_scale+ctl.k1_scale``) and the range searched.
 
     ``log`` searches ``[low, high]`` uniformly in ``ln(value)``.
     """
@@ -60,6 +61,11 @@ class ParameterRange:
     low: float
     high: float
     log: bool = False
+
+    @property
+    def targets(self) -> tuple[str, ...]:
+        """What the unknown sets: one target, or each of several joined by ``+``."""
+        return tuple(t.strip() for t in self.target.split("+"))
 
     def value(self, unit: float) -> float:
         """The value at ``unit`` in [0, 1] (0 is ``low``, 1 is ``high``), to DIGITS digits."""
@@ -95,10 +101,12 @@ def parse_parameter(text: str) -> ParameterRange:
     match = _RANGE.match(str(text))
     if not match:
         raise ConfigurationError(f"--param {text!r}: expected INSTANCE.NAME~[low, high] or INSTANCE.NAME~log[low, high]")
-    target = match.group("target")
-    instance, dot, name = target.partition(".")
-    if not dot or not instance or not name:
-        raise ConfigurationError(f"--param {text!r}: {target!r} is not INSTANCE.NAME")
+    target = match.group("target").strip()
+    for part in target.split("+"):
+        instance, dot, name = part.strip().partition(".")
+        if not dot or not instance or not name or " " in part.strip():
+            raise ConfigurationError(f"--param {text!r}: {part.strip()!r} is not INSTANCE.NAME")
+    target = "+".join(part.strip() for part in target.split("+"))
     try:
         bounds = tomllib.loads(f"v = [{match.group('inner')}]")["v"]
     except tomllib.TOMLDecodeError:
@@ -207,7 +215,7 @@ class PlannedCase:
     scenario: "Scenario"
     case: str
     terms: tuple[LossTerm, ...]
-    resolved: tuple[Any, ...]  # cosim.sweep._Resolved per unknown
+    resolved: tuple[tuple[Any, ...], ...]  # per unknown, a cosim.sweep._Resolved per target it sets
 
     @property
     def label(self) -> str:
@@ -216,8 +224,9 @@ class PlannedCase:
     def parameters(self, values: Sequence[float]) -> dict[str, dict[str, Any]]:
         """``{instance: {parameter: value}}`` that ``values`` (one per unknown) set in this case."""
         parameters: dict[str, dict[str, Any]] = {}
-        for resolved, value in zip(self.resolved, values):
-            parameters.setdefault(resolved.instance, {}).update(resolved.parameters(value))
+        for group, value in zip(self.resolved, values):
+            for resolved in group:
+                parameters.setdefault(resolved.instance, {}).update(resolved.parameters(value))
         return parameters
 
     def load_options(self) -> dict[str, Any]:
@@ -338,12 +347,21 @@ def plan_calibration(scenario: "Scenario", spec: CalibrationSpec, backend: str =
             problems.extend(f"{label}: {p}" for p in error.problems)
             return None
         resolved = []
+        setting: dict[tuple[str, str], str] = {}
         for parameter in spec.parameters:
-            try:
-                resolved.append(_resolve(parameter.target, case.system, f"{label} (case {name})"))
-            except ConfigurationError as error:
-                problems.extend(error.problems)
-        if len(resolved) != len(spec.parameters):
+            group = []
+            for target in parameter.targets:
+                try:
+                    group.append(_resolve(target, case.system, f"{label} (case {name})"))
+                except ConfigurationError as error:
+                    problems.extend(error.problems)
+                    continue
+                for element in group[-1].elements:
+                    other = setting.setdefault((group[-1].instance, element), target)
+                    if other != target:
+                        problems.append(f"{label}: {other} and {target} both set {group[-1].instance}.{element}")
+            resolved.append(tuple(group))
+        if any(len(g) != len(p.targets) for g, p in zip(resolved, spec.parameters)):
             return None
         result = PlannedCase(role=role, scenario=owner, case=name, terms=tuple(terms), resolved=tuple(resolved))
         for end in (0.0, 1.0):
@@ -392,7 +410,7 @@ def plan_calibration(scenario: "Scenario", spec: CalibrationSpec, backend: str =
     fitted_cases = [f for f in fitted if f is not None]
     starts = []
     for index, _parameter in enumerate(spec.parameters):
-        values = {_current_value(f.resolved[index], scenario.cases[f.case]) for f in fitted_cases}
+        values = {_current_value(g, scenario.cases[f.case]) for f in fitted_cases for g in f.resolved[index]}
         starts.append(values.pop() if len(values) == 1 else None)
     start = tuple(starts) if all(s is not None for s in starts) else None
     return CalibrationPlan(spec=spec, scenario=scenario, fitted=tuple(fitted_cases), held_out=tuple(held_out),
