@@ -334,7 +334,10 @@ def report_context(sets: list[ResultSet], run_info: dict[str, Any] | None = None
                 tables = [table_context(results, TableSpec(scenario=name, kind="by_signal"))]
                 specs = [FigureSpec(scenario=name, kind="error")]
             figures_out = [f for f in (figure_context(results, s) for s in specs) if f is not None]
+            from cosim.study.calibration.recorded import recorded_calibrations
+
             scenarios.append({"name": name, "title": results.metadata.get("title", name),
+                              "calibrations": recorded_calibrations(name),
                               "source": results.metadata.get("source", ""),
                               "description": results.metadata.get("description", "").strip(),
                               "status": results.status, "tables": tables, "figures": figures_out,
