@@ -72,11 +72,13 @@ class Evaluation:
     status: str
     error: str | None = None
     wall_time_s: float = 0.0
+    finished: float = 0.0  # when it was journaled (Unix time, s)
 
     def record(self) -> dict[str, Any]:
         return {"kind": "evaluation", "index": self.index, "key": self.key, "phase": self.phase,
                 "values": list(self.values) if self.values is not None else None, "loss": self.loss,
-                "figures": self.figures, "status": self.status, "error": self.error, "wall_time_s": self.wall_time_s}
+                "figures": self.figures, "status": self.status, "error": self.error, "wall_time_s": self.wall_time_s,
+                "finished": self.finished}
 
     @classmethod
     def from_record(cls, record: dict[str, Any]) -> "Evaluation":
@@ -86,7 +88,7 @@ class Evaluation:
                    loss=math.inf if loss is None else float(loss),
                    figures={k: (math.nan if v is None else float(v)) for k, v in record["figures"].items()},
                    status=str(record["status"]), error=record.get("error"),
-                   wall_time_s=float(record.get("wall_time_s") or 0.0))
+                   wall_time_s=float(record.get("wall_time_s") or 0.0), finished=float(record.get("finished") or 0.0))
 
 
 class _Runs:
@@ -204,7 +206,7 @@ class _Evaluator:
         evaluation = Evaluation(index=index, key=key, phase="before" if values is None else phase, values=values,
                                 loss=loss_of(table), figures=dict(zip(table["term"], table["ours"].astype(float))),
                                 status="failed" if errors else "completed", error="; ".join(errors) or None,
-                                wall_time_s=wall)
+                                wall_time_s=wall, finished=time.time())
         self.journal.add(evaluation.record())
         self.known[key] = evaluation
         self.asked[key] = evaluation
