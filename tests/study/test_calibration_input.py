@@ -79,3 +79,22 @@ def test_resume_of_nothing_and_a_second_calibration_into_one_directory(scenario,
     (other / "notes.txt").write_text("mine")
     status = main(["calibrate", str(scenario), *GOOD, "--out", str(other)])
     assert status == 2 and "a directory of other files" in capsys.readouterr().err
+
+
+def test_one_unknown_can_set_several_parameters(scenario):
+    from cosim.study.calibration import plan
+
+    checked = plan(scenario, parameters=["plant.k_scale+plant.c_scale~log[0.5, 2]"], fit=["fit"], backend="native")
+    (fitted,) = checked.fitted
+    assert checked.spec.parameters[0].targets == ("plant.k_scale", "plant.c_scale")
+    parameters = fitted.parameters([2.0])["plant"]
+    assert parameters["k[1]"] == 300.0 and parameters["c[3]"] == 12.0  # the scenario's k = 150, c = 6, doubled
+    assert checked.start == (1.0,)
+
+
+def test_two_unknowns_may_not_set_one_parameter(scenario, capsys, nothing_runs, tmp_path):
+    status = main(["calibrate", str(scenario), "--param", "plant.k~[50, 1000]", "--param",
+                   "plant.k_scale+plant.c_scale~[0.5, 2]", "--fit", "fit", "--out", str(tmp_path / "cal")])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(lines) == 1
+    assert "plant.k and plant.k_scale both set plant.k[1], plant.k[2], plant.k[3]" in lines[0]

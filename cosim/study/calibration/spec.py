@@ -356,10 +356,14 @@ def plan_calibration(scenario: "Scenario", spec: CalibrationSpec, backend: str =
                 except ConfigurationError as error:
                     problems.extend(error.problems)
                     continue
+                clashes = []
                 for element in group[-1].elements:
                     other = setting.setdefault((group[-1].instance, element), target)
                     if other != target:
-                        problems.append(f"{label}: {other} and {target} both set {group[-1].instance}.{element}")
+                        clashes.append((other, element))
+                if clashes:
+                    shown = ", ".join(f"{group[-1].instance}.{element}" for _, element in clashes)
+                    problems.append(f"{label}: {clashes[0][0]} and {target} both set {shown}")
             resolved.append(tuple(group))
         if any(len(g) != len(p.targets) for g, p in zip(resolved, spec.parameters)):
             return None
