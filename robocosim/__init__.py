@@ -11,6 +11,7 @@ The public API for scripts::
     robocosim.reproduce(workers=2)                     # every paper scenario, results/report.html
     robocosim.report(["results"], "report.html")       # the report of results already on disk
     table = robocosim.sweep("seed004_scara", grid={"plant.fv": [0, 0.2, 0.4]})   # one DataFrame row per run
+    found = robocosim.calibrate("seed001_continuum", "noise_level", out="cal")     # fit unknowns, test held-out cases
 """
 from cosim.errors import ConfigurationError, RobocosimError, ScenarioError, SimulationError
 from cosim.export import build_fmus, default_fmu_dir
@@ -21,6 +22,7 @@ from cosim.reporting.html import build_report
 from cosim.reporting.reproduce import Reproduction, reproduce
 from cosim.ssp import export_scenario_ssp, read_ssp
 from cosim.sweep import load_sweep, sweep
+from cosim.study.calibration import calibrate, load_calibration
 
 run = run_scenario
 export_ssp = export_scenario_ssp
@@ -28,7 +30,7 @@ report = build_report
 
 __all__ = [
     "run", "run_scenario", "load_result", "load_scenario", "scenario_names", "build_fmus", "export_ssp",
-    "read_ssp", "sweep", "load_sweep", "reproduce", "report", "Reproduction",
+    "read_ssp", "sweep", "load_sweep", "calibrate", "load_calibration", "reproduce", "report", "Reproduction",
     "default_fmu_dir", "Result", "ResultSet", "RobocosimError", "ConfigurationError",
     "ScenarioError", "SimulationError",
 ]
