@@ -355,6 +355,29 @@ def catalogue() -> list[BadInput]:
     add("case-title-number", c, run, scenario=replace('title = "case b"', "title = 5"))
     add("case-report-string", c, run, scenario=replace('title = "case b"', 'title = "case b"\nreport = "yes"'))
 
+    # -- calibrate (docs/calibration.md) -------------------------------------------------------
+    c = "calibrate"
+    cal = ["calibrate", S, "--out", O, "--workers", "0"]
+    good = ["--param", "ctl.Kp~[100, 300]", "--fit", "a"]
+    add("calibrate-unknown-parameter", c, cal + ["--param", "ctl.Kq~[100, 300]", "--fit", "a"])
+    add("calibrate-unknown-component", c, cal + ["--param", "nope.Kp~[100, 300]", "--fit", "a"])
+    add("calibrate-empty-range", c, cal + ["--param", "ctl.Kp~[100, 100]", "--fit", "a"])
+    add("calibrate-inverted-range", c, cal + ["--param", "ctl.Kp~[300, 100]", "--fit", "a"])
+    add("calibrate-range-not-numbers", c, cal + ["--param", "ctl.Kp~[a, b]", "--fit", "a"])
+    add("calibrate-log-range-from-zero", c, cal + ["--param", "ctl.Kp~log[0, 300]", "--fit", "a"])
+    add("calibrate-range-below-minimum", c, cal + ["--param", "ctl.Kp~[-5, 300]", "--fit", "a"])
+    add("calibrate-no-param", c, cal + ["--fit", "a"])
+    add("calibrate-no-fit", c, cal + ["--param", "ctl.Kp~[100, 300]"])
+    add("calibrate-fit-without-paper-figure", c, cal + ["--param", "ctl.Kp~[100, 300]", "--fit", "b"])
+    add("calibrate-unknown-fit-case", c, cal + ["--param", "ctl.Kp~[100, 300]", "--fit", "zz"])
+    add("calibrate-validate-is-fitted", c, cal + good + ["--validate", "a"])
+    add("calibrate-validate-without-paper-figure", c, cal + good + ["--validate", "b"])
+    add("calibrate-validate-unknown-scenario", c, cal + good + ["--validate", "nosuchscenario:a"])
+    add("calibrate-budget-zero", c, cal + good + ["--budget", "0"])
+    add("calibrate-unknown-method", c, cal + good + ["--method", "gradient-descent"])
+    add("calibrate-unknown-study", c, ["calibrate", S, "nosuch", "--out", O])
+    add("calibrate-resume-nothing", c, cal + good + ["--resume"])
+
     # -- saved results (show) ------------------------------------------------------------------
     c = "saved results"
     add("show-missing-path", c, ["show", "{tmp}/nothing"])
