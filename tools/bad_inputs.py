@@ -24,9 +24,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 BASE = """\
 title = "bad-input harness base"
@@ -453,7 +453,7 @@ def _in_process(args: list[str], cwd: Path) -> tuple[int, str]:
                 code = cli(args)
             except SystemExit as exit:  # argparse
                 code = exit.code if isinstance(exit.code, int) else 2
-            except BaseException:  # what a user would see as a traceback
+            except BaseException:  # noqa: BLE001 -- what a user would see as a traceback
                 import traceback
 
                 traceback.print_exc(file=err)
@@ -482,7 +482,7 @@ def try_one(item: BadInput, command: list[str] | None, timeout: float) -> Outcom
             code, stderr = _in_process(args, tmp)
             return judge(item, code, stderr, time.perf_counter() - started, out)
         try:
-            proc = subprocess.run(command + args, cwd=tmp, env=env, capture_output=True, text=True,
+            proc = subprocess.run(command + args, check=False, cwd=tmp, env=env, capture_output=True, text=True,
                                   timeout=timeout, errors="replace", preexec_fn=_limit_memory)
             code, stderr = proc.returncode, proc.stderr
         except subprocess.TimeoutExpired as expired:

@@ -4,10 +4,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from test_calibration_synthetic import write_scenario
 
 from cosim.cli import main
-
-from test_calibration_synthetic import write_scenario
 
 
 @pytest.fixture(scope="module")
@@ -17,14 +16,14 @@ def scenario(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture
 def nothing_runs(monkeypatch):
-    import cosim.parallel
-    import cosim.runner
+    import cosim.study.parallel
+    import cosim.study.runner
 
     def refuse(*args, **kwargs):
         raise AssertionError("a run started on bad input")
 
-    monkeypatch.setattr(cosim.parallel, "execute", refuse)
-    monkeypatch.setattr(cosim.runner, "prepare_fmus", refuse)
+    monkeypatch.setattr(cosim.study.parallel, "execute", refuse)
+    monkeypatch.setattr(cosim.study.runner, "prepare_fmus", refuse)
 
 
 GOOD = ["--param", "plant.k~log[50, 1000]", "--param", "plant.c~[1, 40]", "--fit", "fit"]

@@ -7,9 +7,17 @@ from pathlib import Path
 
 import pytest
 
-from cosim.errors import ConfigurationError
-from cosim.study.calibration.loss import (LOG_FLOOR, MISSING_RESIDUAL, case_terms, loss_of, loss_table, residual,
-                                          table_scales, term_value)
+from cosim.core.errors import ConfigurationError
+from cosim.study.calibration.loss import (
+    LOG_FLOOR,
+    MISSING_RESIDUAL,
+    case_terms,
+    loss_of,
+    loss_table,
+    residual,
+    table_scales,
+    term_value,
+)
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "cosim" / "scenarios"
 

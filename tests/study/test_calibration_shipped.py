@@ -11,8 +11,8 @@ import json
 
 import pytest
 
-from cosim.scenario import scenario_names
 from cosim.study.calibration import calibrate, file_calibrations, plan
+from cosim.study.scenario import scenario_names
 
 SHIPPED = [(scenario, name) for scenario in scenario_names() for name in file_calibrations(scenario)]
 #: a tenth of a second of every run (seed 003's 0.1 ms steps: 1000 of them)

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.errors import RunInterrupted
+from cosim.core.errors import RunInterrupted
 from cosim.study.calibration import calibrate
 
 TRUE_K, TRUE_C = 400.0, 20.0   # N/m, N.s/m: wn = 20 rad/s, zeta = 0.5
@@ -118,7 +118,7 @@ def test_closed_form_figures_are_what_a_run_at_the_true_values_gives(scenario: P
 
 
 def test_recovers_stiffness_and_damping_from_a_wrong_start(recovered):
-    found, out = recovered
+    found, _out = recovered
     assert found.summary["start"] == {"plant.k": WRONG_K, "plant.c": WRONG_C}
     assert found.values["plant.k"] == pytest.approx(TRUE_K, rel=1e-3)
     assert found.values["plant.c"] == pytest.approx(TRUE_C, rel=1e-3)
@@ -160,7 +160,7 @@ def _searched(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def test_same_seed_same_evaluations_other_seed_others(scenario: Path, tmp_path: Path):
-    options = dict(parameters=PARAMETERS, fit=["fit"], budget=12, popsize=3, workers=0, backend="native")
+    options = {"parameters": PARAMETERS, "fit": ["fit"], "budget": 12, "popsize": 3, "workers": 0, "backend": "native"}
     one = calibrate(scenario, seed=11, out=tmp_path / "one", **options)
     two = calibrate(scenario, seed=11, out=tmp_path / "two", **options)
     other = calibrate(scenario, seed=12, out=tmp_path / "other", **options)
@@ -169,21 +169,21 @@ def test_same_seed_same_evaluations_other_seed_others(scenario: Path, tmp_path: 
 
 
 def test_resume_after_an_interrupt_runs_no_journaled_point_again(scenario: Path, tmp_path: Path, monkeypatch):
-    import cosim.parallel
+    import cosim.study.parallel
     from cosim.study.calibration.journal import Journal
 
-    options = dict(parameters=PARAMETERS, fit=["fit"], validate=["check"], budget=14, popsize=3, seed=2,
-                   workers=0, backend="native")
+    options = {"parameters": PARAMETERS, "fit": ["fit"], "validate": ["check"], "budget": 14, "popsize": 3,
+               "seed": 2, "workers": 0, "backend": "native"}
     whole = calibrate(scenario, out=tmp_path / "whole", **options)
 
     run_keys: list[str] = []
-    execute = cosim.parallel.execute
+    execute = cosim.study.parallel.execute
 
     def recording(task):
         run_keys.append(task.key)
         return execute(task)
 
-    monkeypatch.setattr(cosim.parallel, "execute", recording)
+    monkeypatch.setattr(cosim.study.parallel, "execute", recording)
     add = Journal.add
 
     def interrupting(self, record):  # Ctrl-C as the 6th evaluation is journaled

@@ -17,23 +17,43 @@ to is evidence for the reconstruction, one that does not is evidence against it.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
-from cosim.errors import ConfigurationError
+from cosim.core.errors import ConfigurationError
 from cosim.study.calibration.driver import CalibrationResult, run_calibration
-from cosim.study.calibration.spec import (DEFAULT_BUDGET, METHODS, CalibrationPlan, CalibrationSpec, ParameterRange,
-                                          parse_case_ref, parse_parameter, plan_calibration, spec_from_table)
+from cosim.study.calibration.spec import (
+    DEFAULT_BUDGET,
+    METHODS,
+    CalibrationPlan,
+    CalibrationSpec,
+    ParameterRange,
+    parse_case_ref,
+    parse_parameter,
+    plan_calibration,
+    spec_from_table,
+)
 
-__all__ = ["calibrate", "plan", "file_calibrations", "load_calibration", "CalibrationResult", "CalibrationSpec",
-           "CalibrationPlan", "ParameterRange", "METHODS", "DEFAULT_BUDGET"]
+__all__ = [
+    "DEFAULT_BUDGET",
+    "METHODS",
+    "CalibrationPlan",
+    "CalibrationResult",
+    "CalibrationSpec",
+    "ParameterRange",
+    "calibrate",
+    "file_calibrations",
+    "load_calibration",
+    "plan",
+]
 
 
 def file_calibrations(path: str | Path) -> dict[str, tuple[CalibrationSpec, Any]]:
     """The ``[calibrations.NAME]`` tables of a scenario file: ``{name: (spec, table)}``."""
-    from cosim import schema
-    from cosim.scenario import scenario_path
-    from cosim.system import load_toml
+    from cosim.io import schema
+    from cosim.io.system_file import load_toml
+    from cosim.study.scenario import scenario_path
 
     path = scenario_path(path)
     if path.suffix.lower() != ".toml":
@@ -64,7 +84,7 @@ def plan(scenario: str | Path, name: str | None = None, *, parameters: Sequence[
     """A checked calibration of ``scenario`` (its ``[calibrations.NAME]`` table, with any option
     given here replacing the table's); see :func:`calibrate`. ``ci`` takes the table's
     ``ci_budget`` (its short form) as the budget."""
-    from cosim.scenario import load_scenario
+    from cosim.study.scenario import load_scenario
 
     if name is not None:
         tables = file_calibrations(scenario)
@@ -90,7 +110,7 @@ def plan(scenario: str | Path, name: str | None = None, *, parameters: Sequence[
     problems = spec.problems()
     if problems:  # before a scenario is loaded
         raise ConfigurationError.from_problems(problems)
-    overrides = dict(assignments=assignments, stop_time=stop_time, step=step)
+    overrides = {"assignments": assignments, "stop_time": stop_time, "step": step}
     loaded = load_scenario(scenario, **overrides)
     return plan_calibration(loaded, spec, backend=backend, fmu_dir=fmu_dir,
                             load=lambda other: load_scenario(other, **overrides))
@@ -141,7 +161,7 @@ def calibrate(scenario: str | Path, name: str | None = None, *,
     plot : bool
         Draw loss.png and, for one or two unknowns, landscape.png into ``out``.
     backend, fmu_dir, assignments, stop_time, step
-        As for :func:`cosim.runner.run_scenario`, for every case run (``assignments``: ``--set``;
+        As for :func:`cosim.study.runner.run_scenario`, for every case run (``assignments``: ``--set``;
         a shorter ``stop_time`` makes a quick check, not the paper's experiment).
     ci : bool
         The table's short form: its ``ci_budget`` as the budget.
@@ -171,7 +191,7 @@ def load_calibration(path: str | Path) -> dict[str, Any]:
 
     import pandas as pd
 
-    from cosim.errors import ResultError
+    from cosim.core.errors import ResultError
 
     directory = Path(path)
     try:

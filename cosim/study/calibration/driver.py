@@ -1,7 +1,7 @@
 """Running a calibration: the search, its evaluations on Dask, the journal, the files it leaves.
 
 An *evaluation* is one point of the unknowns: every fitted case run once with those values
-(one :class:`cosim.parallel.RunTask` each, on the same worker processes as a sweep's runs)
+(one :class:`cosim.study.parallel.RunTask` each, on the same worker processes as a sweep's runs)
 and the loss of their figures (:mod:`cosim.study.calibration.loss`).
 
 The search works in the unit cube (``[0, 1]`` per unknown, linear or logarithmic in the
@@ -27,7 +27,6 @@ order the search asks for them (0: the scenario as it is, not counted in the bud
 """
 from __future__ import annotations
 
-import contextlib
 import datetime
 import json
 import math
@@ -36,20 +35,21 @@ import shlex
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from cosim import interrupts
-from cosim.errors import ConfigurationError, RunInterrupted
+from cosim.core.errors import ConfigurationError, RunInterrupted
+from cosim.engine import interrupts
 from cosim.study.calibration.journal import Journal
 from cosim.study.calibration.loss import loss_of, loss_table, metrics_of, residual
 from cosim.study.calibration.spec import CalibrationPlan, PlannedCase, point_key, unit_start
 
-__all__ = ["Evaluation", "CalibrationResult", "run_calibration", "BudgetSpent"]
+__all__ = ["BudgetSpent", "CalibrationResult", "Evaluation", "run_calibration"]
 
 #: the share of the budget differential evolution's generations may use (the rest polishes)
 SEARCH_SHARE = 0.75
@@ -81,7 +81,7 @@ class Evaluation:
                 "finished": self.finished}
 
     @classmethod
-    def from_record(cls, record: dict[str, Any]) -> "Evaluation":
+    def from_record(cls, record: dict[str, Any]) -> Evaluation:
         loss = record.get("loss")
         return cls(index=int(record["index"]), key=str(record["key"]), phase=str(record["phase"]),
                    values=tuple(record["values"]) if record.get("values") is not None else None,
@@ -98,7 +98,7 @@ class _Runs:
         self.workers, self.scheduler = workers, scheduler
         self.cluster: Any = None
 
-    def __enter__(self) -> "_Runs":
+    def __enter__(self) -> _Runs:  # noqa: PYI034 -- a private class, never subclassed
         if self.workers != 0 and not self.scheduler:
             # one local cluster for the whole calibration (run_tasks would start one per call):
             # its workers keep their loaded scenarios and extracted FMUs from generation to generation
@@ -106,7 +106,7 @@ class _Runs:
 
             from dask.distributed import LocalCluster
 
-            from cosim.parallel import configure_dask, default_workers
+            from cosim.study.parallel import configure_dask, default_workers
 
             configure_dask()
             with warnings.catch_warnings():
@@ -115,13 +115,13 @@ class _Runs:
                                             processes=True, dashboard_address=None, silence_logs=40)
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         if self.cluster is not None:
             self.cluster.close(timeout=10)
             self.cluster = None
 
     def __call__(self, tasks: Sequence[Any], on_outcome: Callable[[Any], None]) -> None:
-        from cosim.parallel import run_tasks
+        from cosim.study.parallel import run_tasks
 
         if not tasks:
             return
@@ -415,7 +415,7 @@ def run_calibration(plan: CalibrationPlan, out: str | Path | None = None, worker
         ``calibration.json``, ``evaluations.parquet``, ``figures.csv`` (and with ``plot``
         ``loss.png``, ``landscape.png``). Without it the journal lives in a temporary folder.
     workers, scheduler
-        As for :func:`cosim.parallel.run_tasks`; ``workers=0`` runs everything in this process.
+        As for :func:`cosim.study.parallel.run_tasks`; ``workers=0`` runs everything in this process.
     resume : bool
         Go on with the journal in ``out``: its points are not run again.
     progress : bool
@@ -430,7 +430,7 @@ def run_calibration(plan: CalibrationPlan, out: str | Path | None = None, worker
     RunInterrupted
         SIGINT/SIGTERM: the evaluations finished are in the journal (``--resume`` goes on).
     """
-    from cosim.runner import prepare_fmus, versions
+    from cosim.study.runner import prepare_fmus, versions
 
     if resume and out is None:
         raise ConfigurationError("--resume needs the directory of the calibration to resume (--out DIR)")
@@ -439,7 +439,7 @@ def run_calibration(plan: CalibrationPlan, out: str | Path | None = None, worker
     temporary = tempfile.TemporaryDirectory(prefix="robocosim_calibration_") if out is None else None
     directory = Path(out) if out is not None else Path(temporary.name)  # type: ignore[union-attr]
     started = time.perf_counter()
-    started_at = datetime.datetime.now(datetime.timezone.utc)
+    started_at = datetime.datetime.now(datetime.UTC)
     try:
         journal = Journal(directory, plan.settings(), resume=resume)
         if plan.backend == "fmu":

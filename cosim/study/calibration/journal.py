@@ -11,12 +11,13 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
-from cosim.errors import ConfigurationError
+from cosim.core.errors import ConfigurationError
 
-__all__ = ["Journal", "JOURNAL_FILE", "check_directory"]
+__all__ = ["JOURNAL_FILE", "Journal", "check_directory"]
 
 JOURNAL_FILE = "journal.jsonl"
 

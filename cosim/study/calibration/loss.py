@@ -46,12 +46,25 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from cosim.errors import ConfigurationError
-from cosim.metrics import METRIC_COLUMNS
-from cosim.results import PaperFigure
+from cosim.analysis.metrics import METRIC_COLUMNS
+from cosim.core.errors import ConfigurationError
+from cosim.io.results import PaperFigure
 
-__all__ = ["LOG_FLOOR", "MISSING_RESIDUAL", "SIGNED_METRICS", "PEAK_METRICS", "STAR_AGGREGATES", "LossTerm",
-           "table_scales", "case_terms", "residual", "term_value", "loss_table", "loss_of", "metrics_of"]
+__all__ = [
+    "LOG_FLOOR",
+    "MISSING_RESIDUAL",
+    "PEAK_METRICS",
+    "SIGNED_METRICS",
+    "STAR_AGGREGATES",
+    "LossTerm",
+    "case_terms",
+    "loss_of",
+    "loss_table",
+    "metrics_of",
+    "residual",
+    "table_scales",
+    "term_value",
+]
 
 #: ours is compared as at least this fraction of the paper's figure (a log ratio that stays finite at 0)
 LOG_FLOOR = 0.01

@@ -7,7 +7,7 @@ the loaded scenarios -- every problem one line, before anything runs -- and give
 :class:`CalibrationPlan`: for a point of the unknowns, the runs to make and the loss terms to
 compare them with.
 
-A parameter is named as a sweep names it (:mod:`cosim.sweep`): ``plant.k`` (a scalar, or
+A parameter is named as a sweep names it (:mod:`cosim.study.sweep`): ``plant.k`` (a scalar, or
 every element of a vector), ``plant.k[2]`` (one element), ``dist.power_scale`` (a factor on
 the case's value), ``ctl.model_scale`` (a controller's nominal plant model). ``~[lo, hi]`` is
 searched on a linear scale, ``~log[lo, hi]`` on a logarithmic one (``lo > 0``).
@@ -20,21 +20,34 @@ import json
 import math
 import re
 import tomllib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cosim.errors import ConfigurationError
+from cosim.core.errors import ConfigurationError
 from cosim.study.calibration.loss import LossTerm, case_terms, table_scales
 
 if TYPE_CHECKING:
-    from cosim.parallel import RunTask
-    from cosim.scenario import Case, Scenario
+    from cosim.study.parallel import RunTask
+    from cosim.study.scenario import Case, Scenario
 
-__all__ = ["ParameterRange", "CaseRef", "CalibrationSpec", "CalibrationPlan", "PlannedCase", "parse_parameter",
-           "parse_case_ref", "spec_from_table", "plan_calibration", "METHODS", "DEFAULT_BUDGET", "DEFAULT_POPSIZE"]
+__all__ = [
+    "DEFAULT_BUDGET",
+    "DEFAULT_POPSIZE",
+    "METHODS",
+    "CalibrationPlan",
+    "CalibrationSpec",
+    "CaseRef",
+    "ParameterRange",
+    "PlannedCase",
+    "parse_case_ref",
+    "parse_parameter",
+    "plan_calibration",
+    "spec_from_table",
+]
 
 #: search methods: differential evolution (global, each generation's population evaluated in
 #: parallel, then a least-squares polish with the budget left), least squares (local
@@ -194,7 +207,7 @@ class CalibrationSpec:
 
 
 def spec_from_table(name: str, table: Any) -> CalibrationSpec:
-    """A ``[calibrations.NAME]`` table (:class:`cosim.schema.CalibrationTable`) as a spec."""
+    """A ``[calibrations.NAME]`` table (:class:`cosim.io.schema.CalibrationTable`) as a spec."""
     parameters = []
     for target, text in table.parameters.items():
         parameters.append(parse_parameter(f"{target}~{text}"))
@@ -212,10 +225,10 @@ class PlannedCase:
     """A case the calibration runs: where it is, how it is compared, what each unknown sets."""
 
     role: str  # "fit" | "validate"
-    scenario: "Scenario"
+    scenario: Scenario
     case: str
     terms: tuple[LossTerm, ...]
-    resolved: tuple[tuple[Any, ...], ...]  # per unknown, a cosim.sweep._Resolved per target it sets
+    resolved: tuple[tuple[Any, ...], ...]  # per unknown, a cosim.study.sweep_spec._Resolved per target it sets
 
     @property
     def label(self) -> str:
@@ -249,7 +262,7 @@ class CalibrationPlan:
     """A checked calibration: the spec, the fitted and the held-out cases."""
 
     spec: CalibrationSpec
-    scenario: "Scenario"
+    scenario: Scenario
     fitted: tuple[PlannedCase, ...]
     held_out: tuple[PlannedCase, ...]
     start: tuple[float, ...] | None  # the scenario's values of the unknowns, if the fitted cases agree
@@ -261,9 +274,9 @@ class CalibrationPlan:
         return [t for c in self.fitted for t in c.terms]
 
     def tasks(self, values: Sequence[float] | None, cases: Sequence[PlannedCase] | None = None,
-              prefix: str = "") -> list["RunTask"]:
+              prefix: str = "") -> list[RunTask]:
         """The runs of a point (``values`` None: the scenario as it is), one per case."""
-        from cosim.parallel import RunTask
+        from cosim.study.parallel import RunTask
 
         key = point_key(values)
         tasks = []
@@ -283,7 +296,7 @@ class CalibrationPlan:
                 "assignments": [list(map(str, a)) for a in self.scenario.overrides.assignments]}
 
 
-def _current_value(resolved: Any, case: "Case") -> float | None:
+def _current_value(resolved: Any, case: Case) -> float | None:
     """The case's value of an unknown (a scale's is 1); None if its elements differ."""
     if resolved.kind != "value":
         return 1.0
@@ -297,7 +310,7 @@ def _same_system(one: Any, other: Any) -> bool:
     return dataclasses.replace(one, source="") == dataclasses.replace(other, source="")
 
 
-def plan_calibration(scenario: "Scenario", spec: CalibrationSpec, backend: str = "fmu",
+def plan_calibration(scenario: Scenario, spec: CalibrationSpec, backend: str = "fmu",
                      fmu_dir: str | Path | None = None, load: Any = None) -> CalibrationPlan:
     """Check ``spec`` against ``scenario`` (and the scenarios of its held-out cases).
 
@@ -311,14 +324,14 @@ def plan_calibration(scenario: "Scenario", spec: CalibrationSpec, backend: str =
     scenario : Scenario
         Loaded whole (every case: the table's magnitudes of the loss read all its figures).
     spec : CalibrationSpec
-    backend, fmu_dir : as for :func:`cosim.runner.run_scenario`
+    backend, fmu_dir : as for :func:`cosim.study.runner.run_scenario`
     load : callable, optional
         ``load(name_or_path) -> Scenario`` for held-out cases of other scenarios
-        (default :func:`cosim.scenario.load_scenario`).
+        (default :func:`cosim.study.scenario.load_scenario`).
     """
-    from cosim.master import BACKENDS
-    from cosim.scenario import load_scenario
-    from cosim.sweep import _resolve
+    from cosim.engine.master import BACKENDS
+    from cosim.study.scenario import load_scenario
+    from cosim.study.sweep_spec import resolve_target
 
     load = load or load_scenario
     where = f"calibration {spec.name} of {scenario.name}"
@@ -330,7 +343,7 @@ def plan_calibration(scenario: "Scenario", spec: CalibrationSpec, backend: str =
     labels = scenario.labels if scenario.tracking else []
     scales = table_scales(c.paper for c in scenario.cases.values())
 
-    def planned(role: str, owner: "Scenario", name: str, owner_labels: list[str], owner_scales: Mapping[str, float],
+    def planned(role: str, owner: Scenario, name: str, owner_labels: list[str], owner_scales: Mapping[str, float],
                 label: str) -> PlannedCase | None:
         if name not in owner.cases:
             problems.append(f"{label}: no case {name!r}; cases: {', '.join(owner.cases)}")
@@ -352,7 +365,7 @@ def plan_calibration(scenario: "Scenario", spec: CalibrationSpec, backend: str =
             group = []
             for target in parameter.targets:
                 try:
-                    group.append(_resolve(target, case.system, f"{label} (case {name})"))
+                    group.append(resolve_target(target, case.system, f"{label} (case {name})"))
                 except ConfigurationError as error:
                     problems.extend(error.problems)
                     continue
