@@ -38,3 +38,17 @@ def test_the_report_shows_the_recorded_calibration():
     figures = shown["noise_level"]["figures"]
     assert {f["role"] for f in figures} == {"fitted", "held-out"}
     assert shown["noise_level"]["curve"].startswith("data:image/png;base64,")
+
+
+@pytest.mark.parametrize("scenario, case", [("seed003_table5_1", "r00"), ("seed001_continuum", "bsc")])
+def test_the_report_shows_every_recorded_calibration_of_a_scenario(scenario, case):
+    results = run_scenario(scenario, cases=[case], stop_time=0.01, backend="native")
+    page = render(report_context([results]))
+    for name in file_calibrations(scenario):
+        summary = json.loads(recorded_path(scenario, name).read_text())
+        assert f'id="calibration-{scenario}-{name}"' in page
+        held = summary["held_out_loss"]
+        assert (f"held-out figures {held['before']:.4g} &rarr; {held['after']:.4g} "
+                f"(<b>{summary['held_out_change']}</b>)") in page
+        for target, value in summary["best"]["values"].items():
+            assert f"<code>{target}</code> = {value:.4g}" in page
