@@ -193,9 +193,9 @@ def _sweep(args: argparse.Namespace) -> int:
 def _calibrate(args: argparse.Namespace) -> int:
     import shlex
 
-    from cosim.study.scenario import scenario_path
     from cosim.study.calibration import calibrate
     from cosim.study.calibration.journal import check_directory
+    from cosim.study.scenario import scenario_path
 
     name = scenario_path(args.scenario).stem
     out = Path(args.out) if args.out else Path("results") / f"{name}.calibration.{args.name or 'calibration'}"
