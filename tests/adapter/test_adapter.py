@@ -579,3 +579,38 @@ def test_an_fmu_loaded_in_process_leaves_no_resources_folder_on_sys_path(fmu_dir
         assert found is None or Path(found.origin).resolve().parent == ours, (found, sys.path[:5])
     finally:
         cache.cleanup()
+
+
+def test_what_the_adapter_relies_on_in_the_package_layout_holds(fmu_dir):
+    """Issue 23's hazards of moving the adapter: every ``__init__.py`` on its path imports
+    nothing (an FMU imports them from its own partial copy of ``cosim``); the file by which it
+    tells the whole package from an FMU's copy exists in the package and in no FMU; the FMU
+    scripts import the adapter module that exists, and the source digest covers it."""
+    import ast
+    import zipfile
+    from pathlib import Path
+
+    import cosim
+    from cosim.adapter import hosting
+    from cosim.fmu.build import ADAPTER_MODULES, source_digest
+
+    package = Path(cosim.__file__).resolve().parent
+    for init in (package / "__init__.py", package / "adapter" / "__init__.py"):
+        tree = ast.parse(init.read_text())
+        assert not [n for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))
+                    and not (isinstance(n, ast.ImportFrom) and n.module == "__future__")], init
+    assert (package / hosting.WHOLE_PACKAGE_MARKER).is_file()
+    for version, name in ((2, "robocosim_scara.fmu"), (3, "robocosim_scara_fmi3.fmu")):
+        path = fmu_dir / name
+        if not path.exists():
+            from cosim.fmu.build import ensure_fmus
+
+            path = ensure_fmus(["scara"], fmu_dir, fmi_version=version)["scara"]
+        with zipfile.ZipFile(path) as archive:
+            names = archive.namelist()
+            (script,) = [archive.read(n).decode() for n in names
+                         if n.startswith("resources/robocosim_") and n.count("/") == 1 and n.endswith(".py")]
+        assert not any(n.endswith(f"cosim/{hosting.WHOLE_PACKAGE_MARKER}") for n in names), name
+        assert {f"resources/cosim/adapter/{m}" for m in ADAPTER_MODULES[version]} <= set(names), name
+        assert f"from cosim.adapter.fmi{version} import" in script, name
+    assert source_digest(2) != source_digest(3)  # each covers its own adapter modules
