@@ -447,7 +447,7 @@ def test_in_a_host_without_robocosim_every_fmus_resources_folder_stays_on_sys_pa
     """In a plain fmpy process the first FMU's adapter-only copy of ``cosim`` is the one
     imported; the folders stay (at the end of ``sys.path``) for the FMUs' own later imports,
     the second FMU's as well as the first's, in FMI 2.0 and 3.0."""
-    script = textwrap.dedent(f"""
+    script = textwrap.dedent("""
         import os, sys
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
