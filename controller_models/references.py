@@ -16,46 +16,48 @@ The outputs follow DESIGN.md's contract: ``q_ref[i]``, ``qd_ref[i]``, ``qdd_ref[
 """
 from __future__ import annotations
 
-import math
 from typing import ClassVar
 
-
-from plant_models.base import Parameter, ParameterError, Port, Source
+from plant_models import ops
+from plant_models.base import Parameter, Port, Source
 
 PROFILES = ("step", "quintic", "sinusoid")
 
+# Every profile takes the same arguments (one joint's parameters), so that a standalone FMU
+# can choose among them by the string parameter at initialisation (plant_models.ops.select).
 
-def _step(t: float, q0: float, q1: float, t0: float) -> tuple[float, float, float]:
+
+def _step(t: float, q0: float, q1: float, t0: float, duration: float, amplitude: float, omega: float,
+          phase: float) -> tuple[float, float, float]:
     """``q0`` before ``t0``, ``q1`` from ``t0`` on, at rest."""
-    return (q1 if t >= t0 else q0), 0.0, 0.0
+    return ops.if_else(t >= t0, q1, q0), 0.0, 0.0
 
 
-def _quintic(t: float, q0: float, q1: float, t0: float, duration: float) -> tuple[float, float, float]:
+def _quintic(t: float, q0: float, q1: float, t0: float, duration: float, amplitude: float, omega: float,
+             phase: float) -> tuple[float, float, float]:
     """Rest to rest from ``q0`` to ``q1`` over ``[t0, t0 + duration]``."""
-    s = min(max((t - t0) / duration, 0.0), 1.0)
+    s = ops.fmin(ops.fmax((t - t0) / duration, 0.0), 1.0)
     span = q1 - q0
     position = q0 + span * s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
-    if s <= 0.0 or s >= 1.0:
-        return position, 0.0, 0.0
-    velocity = span / duration * 30.0 * s * s * (1.0 - s) ** 2
-    acceleration = span / duration**2 * 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s)
+    moving = ops.logic_and(s > 0.0, s < 1.0)
+    velocity = ops.if_else(moving, span / duration * 30.0 * s * s * (1.0 - s) ** 2, 0.0)
+    acceleration = ops.if_else(moving, span / duration**2 * 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s), 0.0)
     return position, velocity, acceleration
 
 
-def _sinusoid(t: float, q0: float, t0: float, amplitude: float, omega: float,
+def _sinusoid(t: float, q0: float, q1: float, t0: float, duration: float, amplitude: float, omega: float,
               phase: float) -> tuple[float, float, float]:
     """``q0 + amplitude sin(omega (t - t0) + phase)`` from ``t0`` on, its value at ``t0`` before."""
-    tau = max(t - t0, 0.0)
+    tau = ops.fmax(t - t0, 0.0)
     angle = omega * tau + phase
-    position = q0 + amplitude * math.sin(angle)
-    if t < t0:
-        return position, 0.0, 0.0
-    return (position, amplitude * omega * math.cos(angle),
-            -amplitude * omega * omega * math.sin(angle))
+    position = q0 + amplitude * ops.sin(angle)
+    started = t >= t0
+    return (position, ops.if_else(started, amplitude * omega * ops.cos(angle), 0.0),
+            ops.if_else(started, -amplitude * omega * omega * ops.sin(angle), 0.0))
 
 
 _PROFILE_VALUE = {"step": _step, "quintic": _quintic, "sinusoid": _sinusoid}
-"""Each profile's position, velocity and acceleration at ``t``, from its own constants."""
+"""Each profile's position, velocity and acceleration at ``t``, from one joint's parameters."""
 
 
 class JointReference(Source):
@@ -67,18 +69,16 @@ class JointReference(Source):
     def setup(self) -> None:
         p = self.p
         for i, profile in enumerate(p.profile, start=1):
-            if profile not in PROFILES:
-                raise ParameterError(
-                    f"{self.name}.profile[{i}] = {profile!r} is not a profile; valid: {', '.join(PROFILES)}"
-                )
-            if profile == "quintic" and p.T[i - 1] <= 0.0:
-                raise ParameterError(f"{self.name}.T[{i}] must be positive for a quintic profile")
-        self._profiles = []  # per joint: its profile's function and that function's constants
+            if not ops.TRACING:  # traced, a profile is a choice among PROFILES by construction
+                ops.require(profile in PROFILES,
+                            f"{self.name}.profile[{i}] = {profile!r} is not a profile; valid: {', '.join(PROFILES)}")
+            ops.require(ops.logic_or(profile != "quintic", p.T[i - 1] > 0.0),
+                        f"{self.name}.T[{i}] must be positive for a quintic profile")
+        self._profiles = []  # per joint: its profile's function and that joint's parameters
+        columns = [getattr(p, name).tolist() for name in ("q0", "q1", "t0", "T", "A", "omega", "phi")]
         for i in range(self.joints):
-            profile, q0, q1, t0 = p.profile[i], float(p.q0[i]), float(p.q1[i]), float(p.t0[i])
-            constants = {"step": (q0, q1, t0), "quintic": (q0, q1, t0, float(p.T[i])),
-                         "sinusoid": (q0, t0, float(p.A[i]), float(p.omega[i]), float(p.phi[i]))}
-            self._profiles.append((_PROFILE_VALUE[profile], constants[profile]))
+            constants = tuple(column[i] for column in columns)
+            self._profiles.append((ops.select(p.profile[i], _PROFILE_VALUE), constants))
         self._q, self._qd, self._qdd = (self.output[k] for k in ("q_ref", "qd_ref", "qdd_ref"))
 
     def evaluate(self, t: float) -> None:
@@ -94,7 +94,7 @@ def _reference_class(class_name: str, joints: int, units: tuple[str, ...], name:
     rate = tuple(u + "/s" for u in units)
     parameters = (
         Parameter("profile", ("step",) * joints, "", "profile per joint: step, quintic or sinusoid",
-                  group="control"),
+                  group="control", choices=PROFILES),
         Parameter("q0", vec(0.0), units, "initial value (step, quintic) or offset (sinusoid)",
                   group="control"),
         Parameter("q1", vec(0.0), units, "final value (step, quintic)", group="control"),

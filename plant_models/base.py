@@ -29,6 +29,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from plant_models import ops
 from plant_models.errors import ParameterError
 from plant_models.integrators import stepper
 
@@ -69,6 +70,9 @@ class Parameter:
     group : {"physical", "initial", "numerical", "control"}
         What the parameter is about. A controller that keeps a nominal copy of a plant
         copies the plant's ``physical`` parameters.
+    choices : tuple of str, optional
+        For a string parameter: the values it may take. A standalone (C) FMU branches on
+        such a parameter by its position in ``choices`` (:func:`plant_models.ops.select`).
     """
 
     name: str
@@ -78,6 +82,7 @@ class Parameter:
     min: float | None = None
     max: float | None = None
     group: str = "physical"
+    choices: tuple[str, ...] = ()
     shape: tuple[int, ...] = field(init=False)
     type: type = field(init=False)
 
@@ -256,12 +261,36 @@ class Model:
     state_attributes: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, **values: Any) -> None:
+        if ops.TRACING:  # building a standalone FMU: the values are symbols (plant_models.ops)
+            self._init_traced(values)
+            return
         self.p = SimpleNamespace(**self._validated(values))
         self.u = np.array([port.start_of(k) for port in self.inputs for k in range(port.size)], dtype=float)
         self.y = np.zeros(sum(port.size for port in self.outputs))
         self._bind_views()
         self.setup()
         self.reset(0.0)
+
+    def _init_traced(self, values: dict[str, Any]) -> None:
+        """Construct on symbols: parameters as given (defaults for the others), arrays of
+        objects, ``setup`` run; no validation (the C FMU checks at initialisation) and no
+        state (the tracer supplies it)."""
+        resolved: dict[str, Any] = {}
+        for param in self.parameters:
+            value = values.get(param.name)
+            if value is None:
+                value = param.scalar_defaults() if param.shape else param.default
+            if param.shape:
+                value = np.array(value, dtype=object).reshape(param.shape)
+            resolved[param.name] = value
+        unknown = set(values) - set(resolved)
+        if unknown:
+            raise ParameterError(f"{self.name} has no parameter {sorted(unknown)[0]!r}")
+        self.p = SimpleNamespace(**resolved)
+        self.u = np.array([port.start_of(k) for port in self.inputs for k in range(port.size)], dtype=object)
+        self.y = np.zeros(sum(port.size for port in self.outputs), dtype=object)
+        self._bind_views()
+        self.setup()
 
     # -- construction ------------------------------------------------------------------
 
@@ -423,7 +452,7 @@ def _holds_view_of(value: Any, arrays: tuple[np.ndarray, ...]) -> bool:
 
 INTEGRATION_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("integrator", "rk4", "", "fixed-step method: 'rk4' or 'trapezoidal' (Tustin)",
-              group="numerical"),
+              group="numerical", choices=("rk4", "trapezoidal")),
     Parameter("substeps", 1, "", "integration steps per communication step", min=1, max=100_000,
               group="numerical"),
 )

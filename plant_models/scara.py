@@ -18,11 +18,11 @@ Kinetic and potential energy::
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
 
+from plant_models import ops
 from plant_models.base import INTEGRATION_PARAMETERS, Parameter, Plant, Port
 
 JOINT_UNITS = ("rad", "rad", "m")
@@ -85,12 +85,12 @@ class Scara(Plant):
 
     def inertia_terms(self, q2: float) -> tuple[float, float, float, float]:
         """The non-zero elements ``(D11, D12, D22, D33)`` of D(q); ``D13 = D23 = 0``."""
-        cos2 = math.cos(q2)
+        cos2 = ops.cos(q2)
         return self._a + 2.0 * self._b * cos2, self._c + self._b * cos2, self._c, self.p.m3
 
     def coriolis_terms(self, q2: float, qd1: float, qd2: float) -> tuple[float, float, float]:
         """The non-zero elements ``(C11, C12, C21)`` of C(q, q'), from the Christoffel symbols of D."""
-        h = self._b * math.sin(q2)
+        h = self._b * ops.sin(q2)
         return -h * qd2, -h * (qd1 + qd2), h * qd1
 
     def mass_matrix(self, q: Sequence[float]) -> np.ndarray:
@@ -154,8 +154,8 @@ class Scara(Plant):
         """Tool position (x, y, z) in the base frame, z up, with q3 = 0 at the base height."""
         p = self.p
         return np.array([
-            p.l1 * math.cos(q[0]) + p.l2 * math.cos(q[0] + q[1]),
-            p.l1 * math.sin(q[0]) + p.l2 * math.sin(q[0] + q[1]),
+            p.l1 * ops.cos(q[0]) + p.l2 * ops.cos(q[0] + q[1]),
+            p.l1 * ops.sin(q[0]) + p.l2 * ops.sin(q[0] + q[1]),
             -float(q[2]),
         ])
 
