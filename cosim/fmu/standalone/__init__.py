@@ -12,7 +12,8 @@ from cosim.fmu.standalone.build import (
     standalone_fmu_path,
     standalone_fmu_state,
     standalone_identifier,
+    standalone_system,
 )
 
 __all__ = ["DEFAULT_PLATFORMS", "PLATFORMS", "build_standalone_fmu", "build_standalone_fmus",
-           "standalone_fmu_path", "standalone_fmu_state", "standalone_identifier"]
+           "standalone_fmu_path", "standalone_fmu_state", "standalone_identifier", "standalone_system"]

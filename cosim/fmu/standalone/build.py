@@ -29,7 +29,7 @@ import zipfile
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
-from typing import Iterable
+from typing import Any, Iterable
 from xml.dom import minidom
 from xml.etree import ElementTree
 
@@ -41,7 +41,7 @@ from cosim.fmu.standalone import codegen
 __all__ = ["STANDALONE_SUFFIX", "Platform", "PLATFORMS", "DEFAULT_PLATFORMS", "standalone_identifier",
            "standalone_fmu_path", "standalone_model_description", "compile_binary",
            "build_standalone_fmu", "build_standalone_fmus", "standalone_source_digest",
-           "standalone_fmu_state", "zig_version"]
+           "standalone_fmu_state", "standalone_system", "zig_version"]
 
 STANDALONE_SUFFIX = "_c"
 
@@ -159,6 +159,8 @@ def compile_binary(sources: Path, main_file: str, platform: str, output: Path) -
         if target.suffix == ".so":
             command[6:6] = ["-fPIC"]
             command.append("-lm")
+        elif target.suffix == ".dylib":  # not the temporary path as the library's own name
+            command.append(f"-Wl,-install_name,@rpath/{output.name}")
         done = subprocess.run(command, capture_output=True, text=True)
         if done.returncode != 0:
             raise BuildError(f"compiling {main_file} for {platform} ({target.zig_target}) failed:\n"
@@ -260,3 +262,18 @@ def build_standalone_fmus(names: Iterable[str] | None = None, directory: Path | 
             path = build_standalone_fmu(name, directory, fmi_version, platforms)
         paths.append(path)
     return paths
+
+
+def standalone_system(system: Any, directory: Path | None = None) -> Any:
+    """``system`` (a :class:`cosim.system.SystemDescription`) with every catalogue model run as
+    its standalone FMU from ``directory`` (which must hold them: :func:`build_standalone_fmus`)."""
+    import dataclasses
+
+    components = {}
+    for name, spec in system.components.items():
+        if spec.model is not None:
+            if spec.interface != "cs":
+                raise ConfigurationError(f"{name}: standalone FMUs are co-simulation FMUs only so far")
+            spec = dataclasses.replace(spec, model=None, fmu=standalone_fmu_path(spec.model, directory))
+        components[name] = spec
+    return dataclasses.replace(system, components=components)

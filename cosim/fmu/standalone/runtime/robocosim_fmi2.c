@@ -89,17 +89,25 @@ static const char* rc_state_name(int state) {
 static void rc_log(rc_instance* c, fmi2Status status, const char* format, ...) {
     va_list args;
     const char* category;
+    char escaped[2 * RC_MESSAGE_SIZE];
+    size_t i, j = 0;
     if (c->callbacks.logger == NULL) return;
     if (status == fmi2OK && !c->logging_on) return;
     va_start(args, format);
     vsnprintf(c->message, sizeof c->message, format, args);
     va_end(args);
+    /* the message is the logger's format string (hosts that cannot read C varargs, ctypes
+     * ones such as fmpy's, see it as it is), with '%' doubled for those that format it */
+    for (i = 0; c->message[i] != '\0' && j + 2 < sizeof escaped; i++) {
+        if (c->message[i] == '%') escaped[j++] = '%';
+        escaped[j++] = c->message[i];
+    }
+    escaped[j] = '\0';
     category = status == fmi2Error ? "logStatusError"
              : status == fmi2Fatal ? "logStatusFatal"
              : status == fmi2Warning ? "logStatusWarning"
              : status == fmi2Discard ? "logStatusDiscard" : "logAll";
-    c->callbacks.logger(c->callbacks.componentEnvironment, c->instance_name, status, category, "%s",
-                        c->message);
+    c->callbacks.logger(c->callbacks.componentEnvironment, c->instance_name, status, category, escaped);
 }
 
 static int rc_allowed(rc_instance* c, const char* call, int states) {

@@ -1,0 +1,548 @@
+"""Standalone (C) FMUs generated from the models' Python code (issue 24's first slice).
+
+Truths they are held to: the Python FMUs and the Python models of the same models (same
+numbers, bit for bit where the operation order is kept), fmpy's validator and source build,
+a C host program with no Python in it (linux64, and win64 under wine), and the binaries'
+own headers (lief) for the platforms that cannot run here.
+
+Zig's first build for a target fills its cache (about 2 min per target); the FMUs are built
+once per session for the three FMI 2.0 platforms (:func:`standalone_dir`).
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree
+
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+pytest.importorskip("ziglang")
+
+from cosim import export  # noqa: E402
+from cosim.catalog import get_model  # noqa: E402
+from cosim.fmu.standalone import build as standalone  # noqa: E402
+from cosim.master import simulate  # noqa: E402
+from cosim.scenario import load_scenario  # noqa: E402
+from plant_models.scara import Scara  # noqa: E402
+from controller_models.references import JointReference3  # noqa: E402
+
+SLICE = ("joint_reference_3", "scara_computed_torque", "scara")
+HOSTS = Path(__file__).parent / "hosts"
+FMI2_FUNCTIONS = (
+    "fmi2GetTypesPlatform fmi2GetVersion fmi2SetDebugLogging fmi2Instantiate fmi2FreeInstance "
+    "fmi2SetupExperiment fmi2EnterInitializationMode fmi2ExitInitializationMode fmi2Terminate fmi2Reset "
+    "fmi2GetReal fmi2GetInteger fmi2GetBoolean fmi2GetString fmi2SetReal fmi2SetInteger fmi2SetBoolean "
+    "fmi2SetString fmi2GetFMUstate fmi2SetFMUstate fmi2FreeFMUstate fmi2SerializedFMUstateSize "
+    "fmi2SerializeFMUstate fmi2DeSerializeFMUstate fmi2GetDirectionalDerivative "
+    "fmi2SetRealInputDerivatives fmi2GetRealOutputDerivatives fmi2DoStep fmi2CancelStep fmi2GetStatus "
+    "fmi2GetRealStatus fmi2GetIntegerStatus fmi2GetBooleanStatus fmi2GetStringStatus").split()
+
+
+@pytest.fixture(scope="session")
+def standalone_dir(tmp_path_factory) -> Path:
+    """The slice's standalone FMUs, built once, with binaries for every FMI 2.0 platform."""
+    directory = tmp_path_factory.mktemp("standalone_fmus")
+    standalone.build_standalone_fmus(SLICE, directory, platforms=standalone.DEFAULT_PLATFORMS)
+    return directory
+
+
+@pytest.fixture(scope="session")
+def python_fmu_dir(tmp_path_factory) -> Path:
+    directory = tmp_path_factory.mktemp("python_fmus")
+    export.build_fmus(SLICE, directory)
+    return directory
+
+
+@pytest.fixture(scope="session")
+def seed004_sim1():
+    return load_scenario("seed004_scara").cases["sim1"].system
+
+
+@pytest.fixture(scope="session")
+def standalone_run(standalone_dir, seed004_sim1):
+    recording = simulate(standalone.standalone_system(seed004_sim1, standalone_dir))
+    assert recording.completed, recording.error
+    return recording
+
+
+def _unzip(fmu: Path, into: Path) -> Path:
+    target = into / fmu.stem
+    if not target.exists():
+        with zipfile.ZipFile(fmu) as archive:
+            archive.extractall(target)
+    return target
+
+
+def _zig(*arguments: str, cwd: Path | None = None) -> None:
+    done = subprocess.run([sys.executable, "-m", "ziglang", "cc", *arguments], capture_output=True, text=True, cwd=cwd)
+    assert done.returncode == 0, done.stderr[-3000:]
+
+
+# -- the description: the Python FMU's contract ----------------------------------------------------
+
+@pytest.mark.parametrize("name", SLICE)
+def test_model_description_is_the_python_fmus(standalone_dir, name):
+    with zipfile.ZipFile(standalone.standalone_fmu_path(name, standalone_dir)) as archive:
+        ours = ElementTree.fromstring(archive.read("modelDescription.xml"))
+    python = ElementTree.fromstring(export.model_description(get_model(name), ours.get("guid")))
+    for section in ("ModelVariables", "ModelStructure", "UnitDefinitions", "DefaultExperiment", "LogCategories"):
+        mine, theirs = ours.find(section), python.find(section)
+        assert (mine is None) == (theirs is None), section
+        if mine is not None:
+            assert ElementTree.tostring(mine) == ElementTree.tostring(theirs), section
+    co_simulation = ours.find("CoSimulation")
+    assert co_simulation.get("modelIdentifier") == f"robocosim_{name}_c"
+    assert [f.get("name") for f in co_simulation.find("SourceFiles")] == [f"robocosim_{name}_c.c"]
+    assert "pythonfmu" not in ours.get("generationTool")
+
+
+@pytest.mark.parametrize("name", SLICE)
+def test_fmpy_validates_the_standalone_fmu(standalone_dir, name):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(standalone.standalone_fmu_path(name, standalone_dir))) == []
+
+
+def test_build_record_and_state(standalone_dir, tmp_path):
+    path = standalone.standalone_fmu_path("scara", standalone_dir)
+    assert standalone.standalone_fmu_state(path) == "built"
+    export.verify_fmu(path)
+    changed = tmp_path / path.name
+    with zipfile.ZipFile(path) as source, zipfile.ZipFile(changed, "w") as target:
+        for item in source.infolist():
+            data = source.read(item.filename)
+            if item.filename.endswith(".c") and "casadi" in item.filename:
+                data += b"\n/* edited */\n"
+            target.writestr(item, data)
+    assert standalone.standalone_fmu_state(changed) == "modified"
+    assert standalone.standalone_fmu_state(tmp_path / "none.fmu") == "missing"
+
+
+# -- same numbers ----------------------------------------------------------------------------------
+
+def test_seed004_sim1_same_numbers_as_the_python_fmus(standalone_run, python_fmu_dir, seed004_sim1):
+    python = simulate(seed004_sim1, fmu_dir=python_fmu_dir)
+    assert python.completed, python.error
+    assert standalone_run.columns == python.columns and len(standalone_run.time) == len(python.time) == 10001
+    values, reference = standalone_run.values, python.values
+    spans = np.ptp(reference, axis=0)
+    assert (spans > 0).all()
+    worst = np.max(np.abs(values - reference), axis=0) / spans
+    assert worst.max() <= 1e-9, dict(zip(python.columns, worst))
+    # the C keeps the Python code's operation order and runs on the same libm: the same bits
+    assert np.array_equal(values, reference), "standalone and Python FMUs differ in the last bits"
+
+
+def _logging_instance(path: Path, tmp_path: Path):
+    """An fmpy FMU2Slave whose logger collects the messages."""
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
+        fmi2CallbackFreeMemoryTYPE
+    from fmpy import calloc, free
+
+    unzipped = _unzip(path, tmp_path)
+    description = read_model_description(str(unzipped))
+    messages: list[tuple[int, str]] = []
+
+    def logger(environment, instance, status, category, message):
+        messages.append((status, message.decode()))
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    fmu = FMU2Slave(guid=description.guid, unzipDirectory=str(unzipped),
+                    modelIdentifier=description.coSimulation.modelIdentifier, instanceName="checked")
+    fmu.instantiate(loggingOn=True, callbacks=callbacks)
+    fmu._keep = callbacks  # the callbacks must outlive the instance
+    references = {v.name: v.valueReference for v in description.modelVariables}
+    return fmu, references, messages
+
+
+def test_integrators_and_substeps_are_the_python_plants(standalone_dir, tmp_path):
+    """The C RK4 and trapezoidal steppers with substeps against plant_models' own (Plant.advance)."""
+    path = standalone.standalone_fmu_path("scara", standalone_dir)
+    torque = [3.0, -1.0, 2.0, 0.1, 0.2, -0.3]
+    for integrator, substeps in (("rk4", 1), ("rk4", 4), ("trapezoidal", 1), ("trapezoidal", 3)):
+        model = Scara(integrator=integrator, substeps=substeps, fv=[0.1, 0.2, 0.3], q0=[0.1, -0.2, 0.05])
+        model.u[:] = torque
+        fmu, vr, _ = _logging_instance(path, tmp_path / f"{integrator}{substeps}")
+        fmu.setupExperiment(startTime=0.0)
+        fmu.setString([vr["integrator"]], [integrator])
+        fmu.setInteger([vr["substeps"]], [substeps])
+        fmu.setReal([vr[f"fv[{i}]"] for i in (1, 2, 3)] + [vr[f"q0[{i}]"] for i in (1, 2, 3)],
+                    [0.1, 0.2, 0.3, 0.1, -0.2, 0.05])
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        inputs = [vr[f"tau[{i}]"] for i in (1, 2, 3)] + [vr[f"tau_dist[{i}]"] for i in (1, 2, 3)]
+        outputs = [vr[f"q[{i}]"] for i in (1, 2, 3)] + [vr[f"qd[{i}]"] for i in (1, 2, 3)]
+        fmu.setReal(inputs, torque)
+        for k in range(300):
+            t = k * 1e-3
+            model.advance(t, 1e-3)
+            fmu.doStep(t, 1e-3)
+        assert fmu.getReal(outputs) == model.x.tolist(), (integrator, substeps)
+        fmu.terminate()
+        fmu.freeInstance()
+
+
+def test_trapezoidal_failure_is_the_python_plants_message(standalone_dir, tmp_path):
+    path = standalone.standalone_fmu_path("scara", standalone_dir)
+    fmu, vr, messages = _logging_instance(path, tmp_path)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.setString([vr["integrator"]], ["trapezoidal"])
+    fmu.setReal([vr["fv[1]"]], [1e6])  # stiff: a 1 s step cannot converge by fixed-point iteration
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.setReal([vr["tau[1]"]], [1.0])
+    from fmpy.fmi1 import FMICallException
+
+    with pytest.raises(FMICallException):
+        fmu.doStep(0.0, 1.0)
+    model = Scara(integrator="trapezoidal", fv=[1e6, 0.0, 0.0])
+    model.u[0] = 1.0
+    with pytest.raises(ValueError) as python_error:
+        model.advance(0.0, 1.0)
+    assert (3, str(python_error.value)) in messages
+    fmu.freeInstance()
+
+
+def test_reference_profiles_are_the_python_references(standalone_dir, tmp_path):
+    """Every profile, before, during and after its motion, against JointReference3."""
+    values = dict(profile=["step", "quintic", "sinusoid"], q0=[0.1, 0.2, 0.3], q1=[1.0, 2.0, 3.0],
+                  t0=[0.5, 1.0, 1.5], T=[1.0, 2.0, 0.5], A=[1.0, 0.5, 0.2], omega=[1.0, 2.0, 3.0], phi=[0.1, -1.5, 2.0])
+    for rotation in range(3):  # every profile on every joint
+        chosen = {k: (v[rotation:] + v[:rotation]) for k, v in values.items()}
+        model = JointReference3(**chosen)
+        fmu, vr, _ = _logging_instance(standalone.standalone_fmu_path("joint_reference_3", standalone_dir),
+                                       tmp_path / str(rotation))
+        fmu.setupExperiment(startTime=0.0)
+        for key, column in chosen.items():
+            names = [vr[f"{key}[{i}]"] for i in (1, 2, 3)]
+            (fmu.setString if key == "profile" else fmu.setReal)(names, column)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        outputs = [vr[f"{p}[{i}]"] for p in ("q_ref", "qd_ref", "qdd_ref") for i in (1, 2, 3)]
+        h = 0.01
+        for k in range(400):
+            model.evaluate(k * h)
+            got = np.array(fmu.getReal(outputs))
+            # quintic's s**3 is pow() in Python and s*(s*s) in CasADi's C: a few ulps
+            assert np.allclose(got, model.y, rtol=1e-14, atol=1e-14), (rotation, k * h, got - model.y)
+            fmu.doStep(k * h, h)
+        fmu.terminate()
+        fmu.freeInstance()
+
+
+# -- bad input, state, several instances -----------------------------------------------------------
+
+def test_bad_parameters_and_calls_are_errors_with_messages(standalone_dir, tmp_path):
+    from fmpy.fmi1 import FMICallException
+
+    fmu, vr, messages = _logging_instance(standalone.standalone_fmu_path("scara", standalone_dir), tmp_path)
+    with pytest.raises(FMICallException):
+        fmu.doStep(0.0, 1e-3)  # before initialisation
+    assert messages[-1] == (3, "fmi2DoStep is not allowed in state instantiated")
+    with pytest.raises(FMICallException):
+        fmu.setReal([vr["m1"]], [-1.0])
+    assert messages[-1] == (3, "scara.m1 = -1 is below its minimum 0")  # the Python model's words
+    with pytest.raises(FMICallException):
+        fmu.setInteger([vr["substeps"]], [0])
+    assert messages[-1] == (3, "scara.substeps = 0 is below its minimum 1")
+    with pytest.raises(FMICallException):
+        fmu.setReal([vr["q[1]"]], [1.0])
+    assert messages[-1] == (3, "q[1] is an output and cannot be set")
+    fmu.setString([vr["integrator"]], ["euler"])
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        fmu.exitInitializationMode()
+    assert messages[-1] == (3, "scara.integrator = 'euler' is not one of: rk4, trapezoidal")
+    fmu.freeInstance()
+
+    reference, vr, messages = _logging_instance(
+        standalone.standalone_fmu_path("joint_reference_3", standalone_dir), tmp_path / "ref")
+    reference.setString([vr["profile[2]"]], ["quintic"])
+    reference.setReal([vr["T[2]"]], [0.0])
+    reference.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        reference.exitInitializationMode()
+    with pytest.raises(ValueError) as python_error:
+        JointReference3(profile=["step", "quintic", "step"], T=[1.0, 0.0, 1.0])
+    assert messages[-1] == (3, str(python_error.value))  # the model's own check, traced into the C
+    reference.freeInstance()
+
+
+def _started(path: Path, tmp_path: Path, name: str):
+    fmu, vr, messages = _logging_instance(path, tmp_path / name)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    return fmu, vr
+
+
+def test_fmu_state_reset_and_independent_instances(standalone_dir, tmp_path):
+    path = standalone.standalone_fmu_path("scara", standalone_dir)
+    first, vr = _started(path, tmp_path, "a")
+    second, _ = _started(path, tmp_path, "b")
+    inputs = [vr["tau[1]"], vr["tau[2]"], vr["tau[3]"]]
+    outputs = [vr[f"q[{i}]"] for i in (1, 2, 3)] + [vr[f"qd[{i}]"] for i in (1, 2, 3)]
+    first.setReal(inputs, [5.0, -2.0, 40.0])
+    second.setReal(inputs, [-5.0, 2.0, 30.0])
+    for k in range(100):
+        first.doStep(k * 1e-3, 1e-3)
+        second.doStep(k * 1e-3, 1e-3)
+    state = first.getFMUstate()
+    serialized = first.serializeFMUstate(state)
+    at_100 = first.getReal(outputs)
+    assert at_100 != second.getReal(outputs)  # two instances, two motions
+
+    def run_on(fmu, start):
+        for k in range(start, start + 50):
+            fmu.doStep(k * 1e-3, 1e-3)
+        return fmu.getReal(outputs)
+
+    after = run_on(first, 100)
+    first.setFMUstate(state)
+    assert first.getReal(outputs) == at_100
+    assert run_on(first, 100) == after
+    restored = first.deSerializeFMUstate(serialized)
+    first.setFMUstate(restored)
+    assert run_on(first, 100) == after
+    first.freeFMUstate(state)
+    first.freeFMUstate(restored)
+
+    first.reset()  # back to the start values: a fresh run gives the fresh run's numbers
+    first.setupExperiment(startTime=0.0)
+    first.enterInitializationMode()
+    first.exitInitializationMode()
+    assert first.getReal(outputs) == [0.0] * 6
+    fresh, _ = _started(path, tmp_path, "c")
+    for fmu in (first, fresh):
+        fmu.setReal(inputs, [5.0, -2.0, 40.0])
+        for k in range(100):
+            fmu.doStep(k * 1e-3, 1e-3)
+    assert first.getReal(outputs) == fresh.getReal(outputs) == at_100
+    for fmu in (first, second, fresh):
+        fmu.terminate()
+        fmu.freeInstance()
+
+
+def test_nan_input_is_what_the_python_fmu_gives(standalone_dir, tmp_path):
+    """A NaN torque makes the Python plant's state NaN (Plant.advance); so it does the C plant's."""
+    fmu, vr = _started(standalone.standalone_fmu_path("scara", standalone_dir), tmp_path, "nan")
+    fmu.setReal([vr["tau[1]"]], [math.nan])
+    fmu.doStep(0.0, 1e-3)
+    model = Scara()
+    model.u[0] = math.nan
+    model.advance(0.0, 1e-3)
+    got = fmu.getReal([vr[f"q[{i}]"] for i in (1, 2, 3)] + [vr[f"qd[{i}]"] for i in (1, 2, 3)])
+    assert np.isnan(got).all() and np.isnan(model.x).all()
+    fmu.freeInstance()
+
+
+# -- a C host, no Python ----------------------------------------------------------------------------
+
+def _plan(system, directory: Path, unzipped: dict[str, Path], platform: str, windows: bool = False) -> tuple[str, list[str]]:
+    """The C host's plan for ``system`` run on the standalone FMUs; and the recorded columns."""
+    from fmpy import read_model_description
+
+    names = [n for n, s in system.components.items() if get_model(s.model).kind != "controller"]
+    names += [n for n, s in system.components.items() if get_model(s.model).kind == "controller"]
+    index = {n: k for k, n in enumerate(names)}
+    references: dict[str, dict[str, int]] = {}
+    kinds: dict[str, dict[str, str]] = {}
+    outputs: dict[str, list[str]] = {}
+    lines = []
+
+    def host_path(path: Path) -> str:
+        return "Z:" + str(path).replace("/", "\\") if windows else str(path)
+
+    for name in names:
+        model = system.components[name].model
+        root = unzipped[model]
+        description = read_model_description(str(root))
+        references[name] = {v.name: v.valueReference for v in description.modelVariables}
+        kinds[name] = {v.name: v.type for v in description.modelVariables}
+        outputs[name] = [v.name for v in description.modelVariables if v.causality == "output"]
+        identifier = description.coSimulation.modelIdentifier
+        suffix = standalone.PLATFORMS[platform].suffix
+        library = root / "binaries" / platform / f"{identifier}{suffix}"
+        lines.append(f"component {index[name]} {host_path(library)} {description.guid} {name}")
+    for name in names:
+        for variable, value in system.components[name].parameters.items():
+            kind = {"Real": "real", "Integer": "integer", "String": "string"}[kinds[name][variable]]
+            text = repr(float(value)) if kind == "real" else str(value)
+            lines.append(f"{kind} {index[name]} {references[name][variable]} {text}")
+    for connection in system.connections:
+        (source, output), (target, input_) = connection.source, connection.target
+        lines.append(f"connect {index[source]} {references[source][output]} {index[target]} {references[target][input_]}")
+    columns = []
+    for name in names:
+        for variable in outputs[name]:
+            columns.append(f"{name}.{variable}")
+            lines.append(f"record {index[name]} {references[name][variable]}")
+    lines.append(f"run {system.start_time!r} {system.step!r} {system.steps}")
+    plan = directory / ("plan_windows.txt" if windows else "plan.txt")
+    plan.write_text("\n".join(lines) + "\n")
+    return host_path(plan), columns
+
+
+def _host_rows(stdout: str) -> np.ndarray:
+    return np.array([[float(x) for x in line.split(",")] for line in stdout.splitlines() if line.strip()])
+
+
+@pytest.fixture(scope="session")
+def unzipped_slice(standalone_dir, tmp_path_factory) -> dict[str, Path]:
+    into = tmp_path_factory.mktemp("unzipped")
+    return {name: _unzip(standalone.standalone_fmu_path(name, standalone_dir), into) for name in SLICE}
+
+
+@pytest.fixture(scope="session")
+def linux_host_rows(unzipped_slice, seed004_sim1, tmp_path_factory):
+    work = tmp_path_factory.mktemp("host_linux")
+    host = work / "host"
+    _zig("-target", "x86_64-linux-gnu.2.17", "-O2", "-std=c99", "-I", str(standalone.codegen.RUNTIME_DIR),
+         "-o", str(host), str(HOSTS / "fmi2_host.c"), "-ldl")
+    plan, columns = _plan(seed004_sim1, work, unzipped_slice, "linux64")
+    done = subprocess.run([str(host), plan], capture_output=True, text=True, env={"PATH": os.environ.get("PATH", "")})
+    assert done.returncode == 0, done.stderr
+    return _host_rows(done.stdout), columns
+
+
+def test_c_host_runs_seed004_sim1_linux64(linux_host_rows, standalone_run):
+    rows, columns = linux_host_rows
+    assert rows.shape == (len(standalone_run.time), 1 + len(columns))
+    np.testing.assert_array_equal(rows[:, 0], standalone_run.time)
+    ours = standalone_run.values[:, [standalone_run.columns.index(c) for c in columns]]
+    assert sorted(columns) == sorted(standalone_run.columns)
+    assert np.max(np.abs(rows[:, 1:] - ours)) <= 1e-12
+
+
+def test_c_host_runs_seed004_sim1_win64_under_wine(linux_host_rows, unzipped_slice, seed004_sim1, tmp_path):
+    wine = shutil.which("wine") or shutil.which("wine64")
+    if wine is None:
+        pytest.skip("wine is not installed (Debian: apt-get install wine wine64); the win64 binaries are "
+                    "checked as files only")
+    host = tmp_path / "host.exe"
+    _zig("-target", "x86_64-windows-gnu", "-O2", "-std=c99", "-I", str(standalone.codegen.RUNTIME_DIR),
+         "-o", str(host), str(HOSTS / "fmi2_host.c"), cwd=tmp_path)
+    plan, columns = _plan(seed004_sim1, tmp_path, unzipped_slice, "win64", windows=True)
+    done = subprocess.run([wine, str(host), plan], capture_output=True, text=True,
+                          env={**os.environ, "WINEDEBUG": "-all"}, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    rows = _host_rows(done.stdout)
+    linux_rows, linux_columns = linux_host_rows
+    assert columns == linux_columns and rows.shape == linux_rows.shape
+    # MinGW's sin/cos are not glibc's (one ulp now and then): 1e-12, not bits
+    assert np.max(np.abs(rows - linux_rows)) <= 1e-12
+
+
+# -- the binaries as files ------------------------------------------------------------------------
+
+ALLOWED_IMPORTS = {
+    "ELF": {"libc.so.6", "libm.so.6"},
+    "PE": {"kernel32.dll"},  # plus the UCRT's api-ms-win-crt-*.dll
+    "MACHO": {"/usr/lib/libSystem.B.dylib"},
+}
+
+
+def _check_binary(path: Path, fmt: str, arch: str) -> None:
+    import lief
+
+    binary = lief.parse(str(path))
+    assert binary is not None, path
+    if fmt == "ELF":
+        assert isinstance(binary, lief.ELF.Binary)
+        assert binary.header.machine_type == getattr(lief.ELF.ARCH, arch)
+        assert set(binary.libraries) <= ALLOWED_IMPORTS["ELF"], binary.libraries
+        versions = {s.symbol_version.symbol_version_auxiliary.name for s in binary.imported_symbols
+                    if s.has_version and s.symbol_version.has_auxiliary_version}
+        glibc = [tuple(int(p) for p in v.split("_")[1].split(".")) for v in versions if v.startswith("GLIBC_")]
+        assert glibc and max(glibc) <= (2, 17), versions
+        exported = {s.name for s in binary.exported_functions}
+    elif fmt == "PE":
+        assert isinstance(binary, lief.PE.Binary)
+        assert binary.header.machine == lief.PE.Header.MACHINE_TYPES.AMD64
+        imports = {i.name.lower() for i in binary.imports}
+        assert {i for i in imports if not i.startswith("api-ms-win-crt-")} <= ALLOWED_IMPORTS["PE"], imports
+        exported = {e.name for e in binary.get_export().entries}
+    else:
+        assert isinstance(binary, lief.MachO.Binary)
+        assert binary.header.cpu_type == getattr(lief.MachO.Header.CPU_TYPE, arch)
+        loaded = {c.name for c in binary.commands if c.command == lief.MachO.LoadCommand.TYPE.LOAD_DYLIB}
+        assert loaded <= ALLOWED_IMPORTS["MACHO"], loaded  # (the library's own name is ID_DYLIB)
+        exported = {s.name.lstrip("_") for s in binary.exported_functions}
+    missing = set(FMI2_FUNCTIONS) - exported
+    assert not missing, (path, sorted(missing))
+    assert not {e for e in exported if e.startswith("fmi2")} - set(FMI2_FUNCTIONS)
+
+
+def test_every_fmi2_platform_binary(unzipped_slice):
+    for root in unzipped_slice.values():
+        identifier = root.name
+        _check_binary(root / "binaries" / "linux64" / f"{identifier}.so", "ELF", "X86_64")
+        _check_binary(root / "binaries" / "win64" / f"{identifier}.dll", "PE", "AMD64")
+        _check_binary(root / "binaries" / "darwin64" / f"{identifier}.dylib", "MACHO", "X86_64")
+
+
+def test_arm64_binaries(unzipped_slice, tmp_path):
+    """The FMI 3.0 platforms of arm64 (aarch64-linux, aarch64-darwin) from the same sources."""
+    root = unzipped_slice["scara"]
+    sources = root / "sources"
+    linux = standalone.compile_binary(sources, "robocosim_scara_c.c", "aarch64-linux", tmp_path / "a.so")
+    darwin = standalone.compile_binary(sources, "robocosim_scara_c.c", "aarch64-darwin", tmp_path / "a.dylib")
+    _check_binary(linux, "ELF", "AARCH64")
+    _check_binary(darwin, "MACHO", "ARM64")
+
+
+def test_linux_binary_loads_without_python_libraries(unzipped_slice):
+    """Loaded with ctypes, the linux64 library pulls in nothing beyond libc and libm."""
+    library = ctypes.CDLL(str(unzipped_slice["scara"] / "binaries" / "linux64" / "robocosim_scara_c.so"))
+    library.fmi2GetVersion.restype = ctypes.c_char_p
+    assert library.fmi2GetVersion() == b"2.0"
+
+
+# -- fmpy's source build -----------------------------------------------------------------------------
+
+def test_fmpy_source_build_gives_the_same_numbers(standalone_dir, standalone_run, seed004_sim1, tmp_path):
+    if shutil.which("cmake") is None:
+        pytest.skip("fmpy's source build needs cmake")
+    from fmpy.build import build_platform_binary
+
+    rebuilt = tmp_path / "rebuilt"
+    rebuilt.mkdir()
+    env_cc = os.environ.get("CC")
+    if shutil.which("cc") is None and env_cc is None:  # no system compiler: Zig's, via a wrapper
+        wrapper = tmp_path / "zigcc"
+        wrapper.write_text(f'#!/bin/sh\nexec "{sys.executable}" -m ziglang cc "$@"\n')
+        wrapper.chmod(0o755)
+        os.environ["CC"] = str(wrapper)
+    try:
+        for name in SLICE:
+            path = standalone.standalone_fmu_path(name, standalone_dir)
+            unzipped = tmp_path / name
+            with zipfile.ZipFile(path) as archive:
+                archive.extractall(unzipped)
+            prebuilt = unzipped / "binaries" / "linux64" / f"robocosim_{name}_c.so"
+            prebuilt.unlink()
+            (tmp_path / f"build_{name}").mkdir()
+            build_platform_binary(unzipped, build_dir=tmp_path / f"build_{name}")
+            assert prebuilt.is_file()
+            shutil.make_archive(str(rebuilt / f"robocosim_{name}_c"), "zip", unzipped)
+            (rebuilt / f"robocosim_{name}_c.zip").rename(rebuilt / f"robocosim_{name}_c.fmu")
+    finally:
+        if env_cc is None:
+            os.environ.pop("CC", None)
+    recording = simulate(standalone.standalone_system(seed004_sim1, rebuilt))
+    assert recording.completed, recording.error
+    spans = np.ptp(standalone_run.values, axis=0)
+    assert np.max(np.abs(recording.values - standalone_run.values) / spans) <= 1e-9
