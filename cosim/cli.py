@@ -23,16 +23,28 @@ def _build(args: argparse.Namespace) -> int:
     from fmpy.validation import validate_fmu
 
     from cosim.catalog import get_model, models
+    from cosim.errors import ConfigurationError
     from cosim.export import build_fmus, default_fmu_dir
 
     from cosim.runner import check_fmu_dir
 
-    names = args.models or list(models())
     directory = Path(args.out) if args.out else default_fmu_dir()
+    if args.standalone:
+        from cosim.fmu.standalone import DEFAULT_PLATFORMS, STANDALONE_MODELS, build_standalone_fmus
+
+        names = args.models or list(STANDALONE_MODELS)
+    else:
+        names = args.models or list(models())
+        if args.platform:
+            raise ConfigurationError("--platform chooses the binaries of standalone FMUs: add --standalone")
     for name in names:
         get_model(name)  # unknown model: one line, before building anything
     check_fmu_dir(directory)
-    paths = build_fmus(names, directory, force=True, progress=not args.quiet, fmi_version=args.fmi)
+    if args.standalone:
+        paths = build_standalone_fmus(names, directory, fmi_version=args.fmi,
+                                      platforms=args.platform or DEFAULT_PLATFORMS)
+    else:
+        paths = build_fmus(names, directory, force=True, progress=not args.quiet, fmi_version=args.fmi)
     problems = 0
     for path in paths:
         issues = validate_fmu(str(path))
@@ -259,6 +271,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="FMI version: 2 (co-simulation, robocosim_<model>.fmu) or 3 (co-simulation, and model "
                         "exchange for plants, robocosim_<model>_fmi3.fmu)")
+    p.add_argument("--standalone", action="store_true",
+                   help="build standalone C FMUs (robocosim_<model>_c.fmu: no Python needed to run them; "
+                        "needs robocosim[standalone])")
+    p.add_argument("--platform", action="append", metavar="NAME",
+                   help="with --standalone: a platform to compile for (repeatable; default: linux64, win64, "
+                        "darwin64)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_build)
 

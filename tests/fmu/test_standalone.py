@@ -242,6 +242,71 @@ def test_reference_profiles_are_the_python_references(standalone_dir, tmp_path):
         fmu.freeInstance()
 
 
+@pytest.fixture(scope="session")
+def linux_only_dir(tmp_path_factory) -> Path:
+    """The other standalone models, linux64 only (one Zig target: the session's cache is warm)."""
+    from cosim.fmu.standalone import STANDALONE_MODELS
+
+    directory = tmp_path_factory.mktemp("standalone_linux")
+    standalone.build_standalone_fmus([m for m in STANDALONE_MODELS if m not in SLICE], directory,
+                                     platforms=["linux64"])
+    return directory
+
+
+TWIN_PARAMETERS = {  # a motion on every output (the defaults are at rest)
+    "joint_reference_3r": {"profile": ["sinusoid", "quintic", "step"], "A": [0.3] * 3, "q1": [1.0] * 3},
+    "joint_reference_6": {"profile": ["sinusoid", "quintic", "step"] * 2, "A": [0.3] * 6, "q1": [1.0] * 6,
+                          "t0": [0.2] * 6},
+    "mass_spring_damper_1": {"c": [0.5], "k": [20.0]},
+    "mass_spring_damper_3": {"c": [0.5, 1.0, 2.0], "k": [20.0, 5.0, 1.0], "integrator": "trapezoidal", "substeps": 2},
+}
+
+
+@pytest.mark.parametrize("name", sorted(TWIN_PARAMETERS))
+def test_standalone_model_is_its_python_twin(linux_only_dir, tmp_path, name):
+    """Random inputs, 300 steps: the standalone FMU's outputs are the Python model's under
+    cosim.fmu_slave.LazyEvaluation (what the Python FMU runs)."""
+    from cosim.fmu_slave import LazyEvaluation
+
+    model_class = get_model(name)
+    values = TWIN_PARAMETERS[name]
+    model = model_class(**values)
+    model.reset(0.0)
+    lazy = LazyEvaluation(model, 0.0)
+    fmu, vr, messages = _logging_instance(standalone.standalone_fmu_path(name, linux_only_dir), tmp_path)
+    fmu.setupExperiment(startTime=0.0)
+    for scalar, param, k in model_class.scalar_parameters():
+        value = getattr(model.p, param.name)
+        element = value.ravel()[k] if param.shape else value
+        if param.type is float:
+            fmu.setReal([vr[scalar]], [float(element)])
+        elif param.type is int:
+            fmu.setInteger([vr[scalar]], [int(element)])
+        elif param.type is str:
+            fmu.setString([vr[scalar]], [str(element)])
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    inputs = [vr[n] for port in model_class.inputs for n in port.scalar_names()]
+    outputs = [vr[n] for port in model_class.outputs for n in port.scalar_names()]
+    rng = np.random.default_rng(7)
+    h = 1e-3
+    for k in range(300):
+        if inputs:
+            u = rng.normal(size=len(inputs))
+            model.u[:] = u
+            lazy.inputs_changed()
+            fmu.setReal(inputs, u.tolist())
+        expected = lazy.outputs()
+        if k == 0:
+            first = expected.copy()
+        np.testing.assert_allclose(fmu.getReal(outputs), expected, rtol=1e-13, atol=1e-13, err_msg=f"t = {k * h}")
+        lazy.step(k * h, h)
+        fmu.doStep(k * h, h)
+    assert not np.array_equal(first, lazy.outputs())  # the motion reached the outputs
+    fmu.terminate()
+    fmu.freeInstance()
+
+
 # -- bad input, state, several instances -----------------------------------------------------------
 
 def test_bad_parameters_and_calls_are_errors_with_messages(standalone_dir, tmp_path):
