@@ -141,8 +141,9 @@ def trace_model(model_class: type) -> TracedModel:
     except BuildError:
         raise
     except Exception as error:  # what does not trace: say where
-        raise BuildError(f"{name}: its code does not trace to symbols ({type(error).__name__}: {error}); "
-                         "see docs/architecture.md, 'Standalone FMUs'") from error
+        detail = str(error).strip().splitlines()[-1] if str(error).strip() else ""
+        raise BuildError(f"{name}: its code does not trace to symbols{_model_line(error)} "
+                         f"({type(error).__name__}: {detail}); see docs/architecture.md, 'Standalone FMUs'") from error
 
     arguments = [t, x, u, P]
     names = ["t", "x", "u", "P"]
@@ -161,6 +162,19 @@ def trace_model(model_class: type) -> TracedModel:
     if trace.checks:
         functions["checks"] = function("checks", [casadi.if_else(c, 1.0, 0.0) for c, _ in trace.checks])
     return TracedModel(model_class, specs, functions, [m for _, m in trace.checks], choice_slots, n_states)
+
+
+def _model_line(error: BaseException) -> str:
+    """`` at plant_models/revolute.py:123``: the last frame of the models' own code in the traceback."""
+    import traceback
+
+    frames = [f for f in traceback.extract_tb(error.__traceback__)
+              if "/plant_models/" in f.filename or "/controller_models/" in f.filename]
+    if not frames:
+        return ""
+    frame = frames[-1]
+    path = Path(frame.filename)
+    return f" at {path.parent.name}/{path.name}:{frame.lineno} ({frame.line.strip() if frame.line else ''})"
 
 
 # -- C ------------------------------------------------------------------------------------------
