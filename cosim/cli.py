@@ -310,8 +310,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="run the models' FMI 2.0 (default) or FMI 3.0 co-simulation FMUs")
     p.add_argument("--out", help="result directory (default: results/<scenario>)")
-    p.add_argument("--backend", choices=("fmu", "native"), default="fmu",
-                   help="run the FMUs (default) or the same models natively")
+    p.add_argument("--backend", choices=("fmu", "native", "standalone"), default="fmu",
+                   help="run the Python FMUs (default), the same models natively, or their standalone C FMUs")
     p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
     p.add_argument("--plot", action="store_true", help="also write tracking.png")
     p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -337,8 +337,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a parameter in every run (repeatable)")
     p.add_argument("--stop-time", type=float, help="stop time T (s) of every run")
     p.add_argument("--step", type=float, help="communication step H (s) of every run")
-    p.add_argument("--backend", choices=("fmu", "native"), default="fmu",
-                   help="run the FMUs (default) or the same models natively")
+    p.add_argument("--backend", choices=("fmu", "native", "standalone"), default="fmu",
+                   help="run the Python FMUs (default), the same models natively, or their standalone C FMUs")
     p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
     p.add_argument("--out", help="result directory (default: results/<scenario>.<study or 'sweep'>)")
     p.add_argument("--keep-timeseries", action="store_true", help="keep each run's time series (out/runs/KEY)")
@@ -367,8 +367,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results",
                    help="directory for <scenario>/ results, report.html, reproduce.json (default: results)")
     p.add_argument("--stop-time", type=float, help="stop every case at T s (a short check, not the papers' runs)")
-    p.add_argument("--backend", choices=("fmu", "native"), default="fmu",
-                   help="run the FMUs (default) or the same models natively")
+    p.add_argument("--backend", choices=("fmu", "native", "standalone"), default="fmu",
+                   help="run the Python FMUs (default), the same models natively, or their standalone C FMUs")
     p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_reproduce)

@@ -49,7 +49,7 @@ from cosim.system import SystemDescription
 
 __all__ = ["Recording", "Observer", "TimeSeriesObserver", "FixedStepAlgorithm", "simulate", "BACKENDS"]
 
-BACKENDS = ("fmu", "native")
+BACKENDS = ("fmu", "native", "standalone")
 
 START_VALUE_HINT = (" (in Jacobi's first exchange at t0, which reads every component at its inputs' "
                     "start values, before it sets them; see docs/ssp.md)")
@@ -380,8 +380,10 @@ def simulate(system: SystemDescription, backend: str = "fmu", fmu_dir: Path | No
     ----------
     system : SystemDescription
         A validated system description.
-    backend : {"fmu", "native"}
-        Run the FMUs through fmpy, or the same model classes directly in Python.
+    backend : {"fmu", "native", "standalone"}
+        Run the FMUs through fmpy, or the same model classes directly in Python, or the
+        catalogue models' standalone C FMUs through fmpy (built for this machine when
+        missing or stale; :mod:`cosim.fmu.standalone`).
     fmu_dir : path, optional
         Where the FMUs are (built there when missing or stale). Default:
         :func:`cosim.export.default_fmu_dir`.
@@ -402,6 +404,12 @@ def simulate(system: SystemDescription, backend: str = "fmu", fmu_dir: Path | No
         Always returned, also when the run stopped early (``error`` says why); raising is
         left to the caller, which can then keep the partial result.
     """
+    if backend == "standalone":  # the catalogue models as their standalone C FMUs (cosim/fmu/standalone)
+        from cosim.fmu.standalone import ensure_standalone_system
+
+        if fmi_version != 2:
+            raise ConfigurationError("standalone FMUs are FMI 2.0 only so far")
+        system, backend = ensure_standalone_system(system, fmu_dir), "fmu"
     with interrupts.deferred():
         return _simulate(system, backend, fmu_dir, progress, observers, fmi_version, cache)
 

@@ -168,7 +168,9 @@ def run_scenario(scenario: Scenario | str | Path, cases: list[str] | None = None
     assignments, stop_time, step, algorithm, interface, solver, rtol, atol, max_step : optional
         Overrides for every case (see :func:`cosim.scenario.load_scenario`); only when
         ``scenario`` is not loaded yet.
-    backend : {"fmu", "native"}
+    backend : {"fmu", "native", "standalone"}
+        The Python FMUs, the models natively, or their standalone C FMUs (recorded in each
+        result's metadata).
     fmi_version : {2, 3}
         Run catalogue models as their FMI 2.0 (default) or FMI 3.0 FMUs; plants with
         ``interface = "me"`` always run as FMI 3.0 model exchange.

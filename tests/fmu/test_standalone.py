@@ -414,6 +414,19 @@ def test_nan_input_is_what_the_python_fmu_gives(standalone_dir, tmp_path):
     fmu.freeInstance()
 
 
+def test_run_with_the_standalone_backend(python_fmu_dir, tmp_path):
+    """``run_scenario(..., backend="standalone")`` (the CLI's ``--backend standalone``) builds the
+    standalone FMUs it needs, runs them, records the kind, and gives the Python FMUs' numbers."""
+    from cosim.runner import run_scenario
+
+    scenario = load_scenario("seed004_scara", stop_time=0.5, cases=["sim2"])
+    python = run_scenario(scenario, cases=["sim2"], fmu_dir=python_fmu_dir)["sim2"]
+    ours = run_scenario(scenario, cases=["sim2"], backend="standalone", fmu_dir=tmp_path)["sim2"]
+    assert ours.metadata["backend"] == "standalone" and python.metadata["backend"] == "fmu"
+    assert standalone.standalone_fmu_state(standalone.standalone_fmu_path("scara", tmp_path)) == "built"
+    assert ours.timeseries.equals(python.timeseries)  # sim 2: nominal model at 90 %, friction 0.2
+
+
 # -- a C host, no Python ----------------------------------------------------------------------------
 
 def _plan(system, directory: Path, unzipped: dict[str, Path], platform: str, windows: bool = False) -> tuple[str, list[str]]:

@@ -9,6 +9,7 @@ from cosim.fmu.standalone.build import (
     PLATFORMS,
     build_standalone_fmu,
     build_standalone_fmus,
+    ensure_standalone_system,
     standalone_fmu_path,
     standalone_fmu_state,
     standalone_identifier,

@@ -41,7 +41,8 @@ from cosim.fmu.standalone import codegen
 __all__ = ["STANDALONE_SUFFIX", "Platform", "PLATFORMS", "DEFAULT_PLATFORMS", "standalone_identifier",
            "standalone_fmu_path", "standalone_model_description", "compile_binary",
            "build_standalone_fmu", "build_standalone_fmus", "standalone_source_digest",
-           "standalone_fmu_state", "standalone_system", "zig_version"]
+           "standalone_fmu_state", "standalone_system", "ensure_standalone_system", "host_platform",
+           "zig_version"]
 
 STANDALONE_SUFFIX = "_c"
 
@@ -277,3 +278,36 @@ def standalone_system(system: Any, directory: Path | None = None) -> Any:
             spec = dataclasses.replace(spec, model=None, fmu=standalone_fmu_path(spec.model, directory))
         components[name] = spec
     return dataclasses.replace(system, components=components)
+
+
+def host_platform() -> str:
+    """The FMI 2.0 platform of this machine (``linux64``, ``win64`` or ``darwin64``)."""
+    import platform as _platform
+
+    machine = _platform.machine().lower()
+    system = sys.platform
+    if machine in ("x86_64", "amd64"):
+        if system.startswith("linux"):
+            return "linux64"
+        if system.startswith("win"):
+            return "win64"
+        if system == "darwin":
+            return "darwin64"
+    raise ConfigurationError(f"standalone FMUs cannot run on this machine ({system}, {machine}) yet: "
+                             f"the FMI 2.0 platforms are {', '.join(DEFAULT_PLATFORMS)}")
+
+
+def ensure_standalone_system(system: Any, directory: Path | None = None) -> Any:
+    """:func:`standalone_system` of ``system``, after building the standalone FMUs it needs that
+    are missing or stale (for this machine's platform) in ``directory``; one whose contents
+    changed after its build is refused."""
+    directory = Path(directory or export.default_fmu_dir())
+    here = host_platform()
+    for name in sorted({spec.model for spec in system.components.values() if spec.model}):
+        path = standalone_fmu_path(name, directory)
+        state = standalone_fmu_state(path)
+        if state == "modified":
+            export.verify_fmu(path)
+        if state != "built" or here not in export.build_info(path).get("platforms", []):
+            build_standalone_fmu(name, directory, platforms=[here])
+    return standalone_system(system, directory)
