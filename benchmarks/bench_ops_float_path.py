@@ -13,7 +13,8 @@ microseconds per call:
 * ``Scara.derivatives`` (what RK4 calls four times per step);
 * ``Scara.advance`` over one 1 ms step (RK4);
 * ``JointReference3.evaluate`` with seed 004's sinusoids, and with quintics;
-* ``ScaraComputedTorque.evaluate``.
+* ``ScaraComputedTorque.evaluate``;
+* ``ScaraPID`` ``evaluate`` then ``advance``, without and with saturation.
 
 Each worker also prints a digest of the outputs of the same calls, so the table shows that
 the numbers are the same bits.
@@ -37,6 +38,7 @@ import numpy as np
 from plant_models.scara import Scara
 from controller_models.references import JointReference3
 from controller_models.computed_torque import ScaraComputedTorque
+from controller_models.pid import ScaraPID
 
 plant = Scara()
 plant.u[:] = [3.0, -1.0, 2.0, 0.1, 0.2, -0.3]
@@ -46,12 +48,18 @@ sinusoid = JointReference3(profile="sinusoid", A=[0.5, 0.5, 0.05], q0=[0.5, 0.5,
 quintic = JointReference3(profile="quintic", q1=[1.0, 2.0, 0.1], T=[2.0, 2.0, 2.0])
 controller = ScaraComputedTorque()
 controller.u[:] = np.linspace(-1.0, 1.0, 15)
+pid = ScaraPID(Ki=[50.0, 20.0, 100.0])
+pid.u[:] = np.linspace(-1.0, 1.0, 15)
+limited = ScaraPID(Ki=[50.0, 20.0, 100.0], saturate=True, u_max=[100.0, 10.0, 1000.0])
+limited.u[:] = np.linspace(-1.0, 1.0, 15)
 calls = {
     "Scara.derivatives": lambda: plant.derivatives(0.0, x),
     "Scara.advance (RK4, 1 ms)": lambda: plant.advance(0.0, 1e-3),
     "JointReference3.evaluate (sinusoid)": lambda: sinusoid.evaluate(1.234),
     "JointReference3.evaluate (quintic)": lambda: quintic.evaluate(1.234),
     "ScaraComputedTorque.evaluate": lambda: controller.evaluate(0.0),
+    "ScaraPID.evaluate + advance": lambda: (pid.evaluate(0.0), pid.advance(0.0, 1e-3)),
+    "ScaraPID (saturate) evaluate + advance": lambda: (limited.evaluate(0.0), limited.advance(0.0, 1e-3)),
 }
 digest = hashlib.sha256()
 digest.update(np.array(plant.derivatives(0.0, x)).tobytes())
@@ -60,6 +68,11 @@ for t in np.linspace(0.0, 3.0, 301):
     digest.update(sinusoid.y.tobytes() + quintic.y.tobytes())
 controller.evaluate(0.0)
 digest.update(controller.y.tobytes())
+for k in range(200):
+    for c in (pid, limited):
+        c.evaluate(0.0); c.advance(0.0, 1e-3)
+        digest.update(c.y.tobytes() + c.integral.tobytes())
+pid.reset(0.0); limited.reset(0.0)
 print(json.dumps({"digest": digest.hexdigest()[:16]}), flush=True)
 for line in sys.stdin:
     number = int(line)

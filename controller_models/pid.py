@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from controller_models.base import Controller, joint_ports
+from plant_models import ops
 from plant_models.base import Parameter, Port
 from plant_models.scara import Scara
 
@@ -23,32 +24,39 @@ class JointPID(Controller):
     state_attributes = ("integral",)
 
     def setup(self) -> None:
-        self._e = np.zeros(len(self.p.Kp))
-        self._unsaturated = np.zeros(len(self.p.Kp))
+        p = self.p
+        self._gains = list(zip(p.Kp.tolist(), p.Kd.tolist(), p.Ki.tolist(), p.u_max.tolist()))
+        self._e = [0.0] * len(self._gains)
+        self._unsaturated = [0.0] * len(self._gains)
+        self._q_ref, self._qd_ref, self._q, self._qd = (self.input[k] for k in ("q_ref", "qd_ref", "q", "qd"))
+        self._tau, self._saturated = self.output["tau"], self.output["saturated"]
 
     def reset(self, t0: float) -> None:
         self.integral = np.zeros(len(self.p.Kp))
 
     def evaluate(self, t: float) -> None:
-        inp = self.input
-        e = inp["q_ref"] - inp["q"]
-        ed = inp["qd_ref"] - inp["qd"]
-        command = self.p.Kp * e + self.p.Kd * ed + self.p.Ki * self.integral
-        self._e[:] = e
-        self._unsaturated[:] = command
-        if self.p.saturate:
-            limited = np.clip(command, -self.p.u_max, self.p.u_max)
-            self.output["saturated"][:] = limited != command
-            command = limited
-        self.output["tau"][:] = command
+        saturate = self.p.saturate
+        for i, ((kp, kd, ki, limit), r, x, vr, v, integral) in enumerate(zip(
+                self._gains, self._q_ref.tolist(), self._q.tolist(), self._qd_ref.tolist(), self._qd.tolist(),
+                self.integral.tolist())):
+            e = r - x
+            command = kp * e + kd * (vr - v) + ki * integral
+            self._e[i] = e
+            self._unsaturated[i] = command
+            if saturate:
+                limited = ops.if_else(command > limit, limit, ops.if_else(command < -limit, -limit, command))
+                self._saturated[i] = limited != command
+                command = limited
+            self._tau[i] = command
 
     def advance(self, t: float, dt: float) -> None:
-        e = self._e
-        if self.p.saturate:
-            winding_up = (np.abs(self._unsaturated) > self.p.u_max) & (np.sign(e) == np.sign(self._unsaturated))
-            self.integral += np.where(winding_up, 0.0, e * dt)
-        else:
-            self.integral += e * dt
+        saturate = self.p.saturate
+        for i, ((kp, kd, ki, limit), e, command) in enumerate(zip(self._gains, self._e, self._unsaturated)):
+            increment = e * dt
+            if saturate:  # conditional integration: not while the command is limited and e drives it further
+                winding_up = ops.logic_and(ops.fabs(command) > limit, ops.sign(e) == ops.sign(command))
+                increment = ops.if_else(winding_up, 0.0, increment)
+            self.integral[i] = self.integral[i] + increment
 
 
 _INPUTS, _TAU = joint_ports(Scara)

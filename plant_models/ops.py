@@ -37,7 +37,7 @@ from typing import Any
 
 from plant_models.errors import ParameterError
 
-__all__ = ["cos", "sin", "tan", "exp", "log", "sqrt", "tanh", "atan2", "fabs", "fmin", "fmax",
+__all__ = ["cos", "sin", "tan", "exp", "log", "sqrt", "tanh", "atan2", "fabs", "fmin", "fmax", "sign",
            "if_else", "logic_and", "logic_or", "logic_not", "select", "require", "tracing",
            "TRACING", "Choice"]
 
@@ -57,6 +57,11 @@ atan2 = math.atan2
 fabs = abs
 fmin = min
 fmax = max
+
+
+def sign(x: Any) -> Any:
+    """-1, 0 or 1 as ``x`` is negative, zero or positive (numpy's ``sign`` of a finite value)."""
+    return (x > 0) - (x < 0)
 
 
 def if_else(condition: Any, if_true: Any, if_false: Any) -> Any:
@@ -95,7 +100,7 @@ def require(condition: Any, message: str) -> None:
 
 
 _FLOAT_NAMES = {name: globals()[name] for name in
-                ("cos", "sin", "tan", "exp", "log", "sqrt", "tanh", "atan2", "fabs", "fmin", "fmax",
+                ("cos", "sin", "tan", "exp", "log", "sqrt", "tanh", "atan2", "fabs", "fmin", "fmax", "sign",
                  "if_else", "logic_and", "logic_or", "logic_not", "select", "require")}
 
 # -- the traced path ----------------------------------------------------------------------------
@@ -186,7 +191,7 @@ def tracing() -> Iterator[Trace]:
     symbolic = {
         "cos": casadi.cos, "sin": casadi.sin, "tan": casadi.tan, "exp": casadi.exp, "log": casadi.log,
         "sqrt": casadi.sqrt, "tanh": casadi.tanh, "atan2": casadi.atan2, "fabs": casadi.fabs,
-        "fmin": casadi.fmin, "fmax": casadi.fmax, "if_else": symbolic_if_else,
+        "fmin": casadi.fmin, "fmax": casadi.fmax, "sign": casadi.sign, "if_else": symbolic_if_else,
         "logic_and": casadi.logic_and, "logic_or": casadi.logic_or, "logic_not": casadi.logic_not,
         "select": symbolic_select, "require": symbolic_require,
     }

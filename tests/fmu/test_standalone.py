@@ -259,6 +259,7 @@ TWIN_PARAMETERS = {  # a motion on every output (the defaults are at rest)
                           "t0": [0.2] * 6},
     "mass_spring_damper_1": {"c": [0.5], "k": [20.0]},
     "mass_spring_damper_3": {"c": [0.5, 1.0, 2.0], "k": [20.0, 5.0, 1.0], "integrator": "trapezoidal", "substeps": 2},
+    "scara_pid": {"Ki": [50.0, 20.0, 100.0]},  # its integral: a controller's discrete state in C
 }
 
 
@@ -425,6 +426,19 @@ def test_run_with_the_standalone_backend(python_fmu_dir, tmp_path):
     assert ours.metadata["backend"] == "standalone" and python.metadata["backend"] == "fmu"
     assert standalone.standalone_fmu_state(standalone.standalone_fmu_path("scara", tmp_path)) == "built"
     assert ours.timeseries.equals(python.timeseries)  # sim 2: nominal model at 90 %, friction 0.2
+
+
+def test_pid_scenario_with_the_standalone_backend(tmp_path):
+    """The SCARA under PID (a controller with an integrator state) as standalone FMUs: the
+    Python FMUs' numbers, bit for bit."""
+    from cosim.runner import run_scenario
+
+    scenario = load_scenario("scara_pid_step", stop_time=1.0)
+    case = scenario.case_order(None)[0]
+    python = run_scenario(scenario, cases=[case], fmu_dir=tmp_path / "python")[case]
+    ours = run_scenario(scenario, cases=[case], backend="standalone", fmu_dir=tmp_path / "c")[case]
+    assert python.completed and ours.completed
+    assert ours.timeseries.equals(python.timeseries)
 
 
 # -- a C host, no Python ----------------------------------------------------------------------------

@@ -92,8 +92,6 @@ def trace_model(model_class: type) -> TracedModel:
     specs = variable_layout(model_class)
     if model_class.text_outputs:
         raise BuildError(f"{name}: text outputs are not supported by standalone FMUs yet")
-    if model_class.state_attributes and not issubclass(model_class, Plant):
-        raise BuildError(f"{name}: controllers with internal state are not supported by standalone FMUs yet")
     n_inputs = sum(1 for s in specs if s.role == "input")
     real_parameters = [s for s in specs if s.role == "parameter" and s.type == "Real"]
     is_plant = issubclass(model_class, Plant)
@@ -105,9 +103,42 @@ def trace_model(model_class: type) -> TracedModel:
                 choice_slots[spec.name] = len(real_parameters) + len(choice_slots)
     P = casadi.SX.sym("P", len(real_parameters) + len(choice_slots))
     t = casadi.SX.sym("t")
+    h = casadi.SX.sym("h")
     u = casadi.SX.sym("u", n_inputs)
-    n_states = len(model_class().initial_state()) if is_plant else 0
+    specimen = model_class()
+    if is_plant:
+        n_states = len(specimen.initial_state())
+        layout: list[tuple[str, tuple[int, ...] | None]] = []
+    else:  # a controller's or source's discrete state: its state_attributes, flattened
+        layout = [(attr, np.shape(value) if isinstance(value, np.ndarray) else None)
+                  for attr, value in ((a, getattr(specimen, a)) for a in model_class.state_attributes)]
+        for attr, shape in layout:
+            value = getattr(specimen, attr)
+            if not isinstance(value, (np.ndarray, float, int)) or isinstance(value, bool):
+                raise BuildError(f"{name}: state attribute {attr} is a {type(value).__name__}, "
+                                 "not a number or an array of numbers")
+        n_states = sum(int(np.prod(shape)) if shape is not None else 1 for _, shape in layout)
     x = casadi.SX.sym("x", n_states)
+
+    def set_discrete_state(model: Any) -> None:
+        offset = 0
+        for attr, shape in layout:
+            size = int(np.prod(shape)) if shape is not None else 1
+            elements = [x[offset + k] for k in range(size)]
+            if shape is None:
+                setattr(model, attr, elements[0])
+            else:
+                array = np.empty(size, dtype=object)
+                array[:] = elements
+                setattr(model, attr, array.reshape(shape))
+            offset += size
+
+    def discrete_state(model: Any) -> list[Any]:
+        flat: list[Any] = []
+        for attr, shape in layout:
+            value = getattr(model, attr)
+            flat.extend(np.asarray(value, dtype=object).ravel().tolist() if shape is not None else [value])
+        return flat
 
     values: dict[str, Any] = {}
     position = {s.name: k for k, s in enumerate(real_parameters)}
@@ -136,8 +167,15 @@ def trace_model(model_class: type) -> TracedModel:
                 model.x[:] = [x[i] for i in range(n_states)]
                 x0 = list(model.initial_state())
                 dx = list(model.derivatives(t, [x[i] for i in range(n_states)]))
+            elif layout:
+                model.reset(t)
+                x0 = discrete_state(model)
+                set_discrete_state(model)
             model.evaluate(t)
             y = list(model.y)
+            if layout:  # advance after evaluate, as LazyEvaluation.step calls them
+                model.advance(t, h)
+                x_next = discrete_state(model)
     except BuildError:
         raise
     except Exception as error:  # what does not trace: say where
@@ -145,8 +183,8 @@ def trace_model(model_class: type) -> TracedModel:
         raise BuildError(f"{name}: its code does not trace to symbols{_model_line(error)} "
                          f"({type(error).__name__}: {detail}); see docs/architecture.md, 'Standalone FMUs'") from error
 
-    arguments = [t, x, u, P]
-    names = ["t", "x", "u", "P"]
+    arguments = [t, x, u, P, h]
+    names = ["t", "x", "u", "P", "h"]
 
     def function(label: str, results: list[Any]) -> Any:
         column = casadi.vertcat(*[_as_sx(v, f"{name}: {label}[{k}]") for k, v in enumerate(results)]) \
@@ -159,6 +197,11 @@ def trace_model(model_class: type) -> TracedModel:
             raise BuildError(f"{name}: {len(dx)} derivatives and {len(x0)} initial states for {n_states} states")
         functions["derivative"] = function("derivative", dx)
         functions["initial_state"] = function("initial_state", x0)
+    elif layout:
+        if len(x0) != n_states or len(x_next) != n_states:
+            raise BuildError(f"{name}: its state attributes changed size in reset or advance")
+        functions["initial_state"] = function("initial_state", x0)
+        functions["advance"] = function("advance", x_next)
     if trace.checks:
         functions["checks"] = function("checks", [casadi.if_else(c, 1.0, 0.0) for c, _ in trace.checks])
     return TracedModel(model_class, specs, functions, [m for _, m in trace.checks], choice_slots, n_states)
@@ -217,7 +260,7 @@ def write_sources(traced: TracedModel, identifier: str, guid: str, directory: Pa
     generator = casadi.CodeGenerator(casadi_file, {"with_header": False, "with_export": False,
                                                    "casadi_real": "double", "casadi_int": "long long int",
                                                    "prefix": prefix})
-    for label in ("output", "derivative", "initial_state", "checks"):
+    for label in ("output", "derivative", "initial_state", "checks", "advance"):
         f = traced.functions.get(label)
         if f is not None:  # the same expressions, under the FMU's own name
             inputs = f.sx_in()
@@ -292,7 +335,8 @@ def write_sources(traced: TracedModel, identifier: str, guid: str, directory: Pa
         f"    {_function_entry(prefix, traced, 'derivative')},",
         f"    {_function_entry(prefix, traced, 'initial_state')},",
         f"    {_function_entry(prefix, traced, 'checks')},",
-        f"    {len(traced.check_messages)}, rc_check_messages",
+        f"    {len(traced.check_messages)}, rc_check_messages,",
+        f"    {_function_entry(prefix, traced, 'advance')}",
         "};",
         "",
         '#include "robocosim_fmi2.c"',

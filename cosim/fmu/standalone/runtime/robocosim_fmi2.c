@@ -128,13 +128,18 @@ static int rc_max(int a, int b) { return a > b ? a : b; }
 
 /* -- calling the generated functions ------------------------------------------------------ */
 
-static int rc_call(rc_instance* c, const rc_function* f, double t, const double* x, double* out) {
+static int rc_call_step(rc_instance* c, const rc_function* f, double t, const double* x, double h, double* out) {
     c->arg[0] = &t;
     c->arg[1] = x;
     c->arg[2] = c->real;  /* the inputs are the first Real variables */
     c->arg[3] = c->P;
+    c->arg[4] = &h;
     c->res[0] = out;
     return f->eval(c->arg, c->res, c->iw, c->w, 0);
+}
+
+static int rc_call(rc_instance* c, const rc_function* f, double t, const double* x, double* out) {
+    return rc_call_step(c, f, t, x, 0.0, out);
 }
 
 static void rc_derivative(void* context, double t, const double* x, double* dx) {
@@ -247,6 +252,11 @@ static int rc_advance(rc_instance* c, double t, double dt) {
     int n = m->n_states, k, i;
     double h = dt / c->substeps, sum = 0.0;
     if (n == 0) return 1;
+    if (m->kind != RC_PLANT) {  /* a controller's discrete state: the traced evaluate + advance */
+        rc_call_step(c, &m->advance, t, c->x, dt, c->integrator_work);
+        for (i = 0; i < n; i++) c->x[i] = c->integrator_work[i];
+        return 1;
+    }
     for (k = 0; k < c->substeps; k++) {
         double tk = t + k * h;
         if (c->integrator == RC_RK4) {
@@ -329,8 +339,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     const rc_model* m = &RC_MODEL;
     rc_instance* c;
-    int sz_arg = 4, sz_res = 1, sz_iw = 0, sz_w = 0, n_real;
-    const rc_function* all[4];
+    int sz_arg = 5, sz_res = 1, sz_iw = 0, sz_w = 0, n_real;
+    const rc_function* all[5];
     int k;
     (void)fmuResourceLocation;
     (void)visible;
@@ -354,7 +364,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     all[1] = &m->derivative;
     all[2] = &m->initial_state;
     all[3] = &m->checks;
-    for (k = 0; k < 4; k++) {
+    all[4] = &m->advance;
+    for (k = 0; k < 5; k++) {
         if (all[k]->eval == NULL) continue;
         sz_arg = rc_max(sz_arg, all[k]->sz_arg);
         sz_res = rc_max(sz_res, all[k]->sz_res);
@@ -600,9 +611,8 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoin
         rc_log(c, fmi2Error, "fmi2DoStep: the step size must be positive, got %g", h);
         return fmi2Error;
     }
-    /* LazyEvaluation.step: the model's outputs are brought to t before it advances; the
-     * models this runtime generates keep no state that evaluate() leaves for advance(), so
-     * only the time is taken over */
+    /* LazyEvaluation.step: the model's outputs are brought to t before it advances; what
+     * evaluate() leaves for advance() is inside the traced advance (evaluated at t) */
     if (!rc_advance(c, t, h)) {
         c->state = RC_ERROR;
         rc_log(c, fmi2Error, "%s", c->failure);

@@ -6,7 +6,10 @@
  * (robocosim_fmi2.c), so that everything but the FMI functions has internal linkage.
  *
  * Every generated function has the same arguments, in CasADi's calling convention:
- *   arg[0] = &t, arg[1] = x (states), arg[2] = u (inputs), arg[3] = P (symbolic parameters)
+ *   arg[0] = &t, arg[1] = x (states), arg[2] = u (inputs), arg[3] = P (symbolic parameters),
+ *   arg[4] = &h (the communication step; used by a controller's advance only)
+ * A plant's x is its continuous state; a controller's x is its discrete state (the model's
+ * state_attributes, flattened), advanced once per communication step.
  * P is the Real parameters in value-reference order, then one slot per string parameter
  * that is a choice (its value's position in the choices, as a double).
  */
@@ -75,12 +78,13 @@ typedef struct {
     const rc_boolean_parameter* booleans;
     const rc_string_parameter* strings;
     int first_integer_vr, first_boolean_vr, first_string_vr, n_variables;
-    rc_function output;        /* (t, x, u, P) -> y */
-    rc_function derivative;    /* (t, x, u, P) -> dx/dt (plants) */
-    rc_function initial_state; /* (t, x, u, P) -> x(t0) (plants) */
-    rc_function checks;        /* (t, x, u, P) -> one flag per check: nonzero = holds */
+    rc_function output;        /* (t, x, u, P, h) -> y */
+    rc_function derivative;    /* (t, x, u, P, h) -> dx/dt (plants) */
+    rc_function initial_state; /* (t, x, u, P, h) -> x(t0) (plants; controllers with state) */
+    rc_function checks;        /* (t, x, u, P, h) -> one flag per check: nonzero = holds */
     int n_checks;
     const char* const* check_messages;
+    rc_function advance;       /* (t, x, u, P, h) -> x(t + h) (controllers with state) */
 } rc_model;
 
 #endif
