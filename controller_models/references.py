@@ -70,8 +70,8 @@ class JointReference(Source):
         p = self.p
         for i, profile in enumerate(p.profile, start=1):
             if not ops.TRACING:  # traced, a profile is a choice among PROFILES by construction
-                ops.require(profile in PROFILES,
-                            f"{self.name}.profile[{i}] = {profile!r} is not a profile; valid: {', '.join(PROFILES)}")
+                ops.require(profile in PROFILES, "{}.profile[{}] = {!r} is not a profile; valid: {}",
+                            self.name, i, profile, ", ".join(PROFILES))
             ops.require(ops.logic_or(profile != "quintic", p.T[i - 1] > 0.0),
                         f"{self.name}.T[{i}] must be positive for a quintic profile")
         self._profiles = []  # per joint: its profile's function and that joint's parameters

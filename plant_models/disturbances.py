@@ -45,6 +45,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from plant_models import ops
 from plant_models.base import Parameter, ParameterError, Port, Source
 
 __all__ = [
@@ -82,20 +83,17 @@ class SquarePulse(Source):
     def setup(self) -> None:
         p = self.p
         for i in range(self.channels):
-            if p.period[i] <= 0.0:
-                raise ParameterError(f"{self.name}.period[{i + 1}] = {p.period[i]:g} must be > 0")
-        self._amplitude = np.array(p.amplitude, dtype=float)
-        self._period = np.array(p.period, dtype=float)
-        self._duty = np.array(p.duty, dtype=float)
-        self._delay = np.array(p.delay, dtype=float)
-        self._offset = np.array(p.offset, dtype=float)
+            ops.require(p.period[i] > 0.0, f"{self.name}.period[{i + 1}] = {{:g}} must be > 0", p.period[i])
+        # per channel: amplitude, period, duty, delay, offset
+        self._channels = list(zip(*(getattr(p, k).tolist() for k in ("amplitude", "period", "duty", "delay", "offset"))))
         self._out = self.output["tau_dist"]
 
     def evaluate(self, t: float) -> None:
-        cycles = (t - self._delay) / self._period
-        phase = cycles - np.floor(cycles + TIME_TOLERANCE)
-        high = (cycles >= -TIME_TOLERANCE) & (phase < self._duty - TIME_TOLERANCE)
-        self._out[:] = self._offset + np.where(high, self._amplitude, 0.0)
+        for i, (amplitude, period, duty, delay, offset) in enumerate(self._channels):
+            cycles = (t - delay) / period
+            phase = cycles - ops.floor(cycles + TIME_TOLERANCE)
+            high = ops.logic_and(cycles >= -TIME_TOLERANCE, phase < duty - TIME_TOLERANCE)
+            self._out[i] = offset + ops.if_else(high, amplitude, 0.0)
 
 
 class BandLimitedWhiteNoise(Source):

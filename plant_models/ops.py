@@ -37,7 +37,7 @@ from typing import Any
 
 from plant_models.errors import ParameterError
 
-__all__ = ["cos", "sin", "tan", "exp", "log", "sqrt", "tanh", "atan2", "fabs", "fmin", "fmax", "sign",
+__all__ = ["cos", "sin", "tan", "exp", "log", "sqrt", "tanh", "atan2", "fabs", "floor", "fmin", "fmax", "sign",
            "if_else", "logic_and", "logic_or", "logic_not", "select", "require", "tracing",
            "TRACING", "Choice"]
 
@@ -55,6 +55,7 @@ sqrt = math.sqrt
 tanh = math.tanh
 atan2 = math.atan2
 fabs = abs
+floor = math.floor
 fmin = min
 fmax = max
 
@@ -93,15 +94,19 @@ def select(choice: Any, table: Mapping[str, Callable[..., Any]]) -> Callable[...
     return table[choice]
 
 
-def require(condition: Any, message: str) -> None:
-    """Raise :class:`ParameterError` with ``message`` unless ``condition`` holds."""
+def require(condition: Any, message: str, *values: Any) -> None:
+    """Raise :class:`ParameterError` with ``message.format(*values)`` unless ``condition`` holds.
+
+    ``values`` are what the message shows (``"period[2] = {:g} must be > 0"``); traced, they
+    are parameters, which the C FMU prints with ``%g`` in the same place.
+    """
     if not condition:
-        raise ParameterError(message)
+        raise ParameterError(message.format(*values))
 
 
 _FLOAT_NAMES = {name: globals()[name] for name in
-                ("cos", "sin", "tan", "exp", "log", "sqrt", "tanh", "atan2", "fabs", "fmin", "fmax", "sign",
-                 "if_else", "logic_and", "logic_or", "logic_not", "select", "require")}
+                ("cos", "sin", "tan", "exp", "log", "sqrt", "tanh", "atan2", "fabs", "floor", "fmin", "fmax",
+                 "sign", "if_else", "logic_and", "logic_or", "logic_not", "select", "require")}
 
 # -- the traced path ----------------------------------------------------------------------------
 
@@ -139,7 +144,7 @@ class Trace:
     """What a trace collects besides the expressions: the checks :func:`require` met."""
 
     def __init__(self) -> None:
-        self.checks: list[tuple[Any, str]] = []
+        self.checks: list[tuple[Any, str, tuple[Any, ...]]] = []  # condition, message, its values
 
 
 _LOCK = threading.Lock()
@@ -182,15 +187,16 @@ def tracing() -> Iterator[Trace]:
 
         return every_entry
 
-    def symbolic_require(condition: Any, message: str) -> None:
+    def symbolic_require(condition: Any, message: str, *values: Any) -> None:
         if isinstance(condition, casadi.SX):
-            current_trace().checks.append((condition, message))
+            current_trace().checks.append((condition, message, values))
         elif not condition:
-            raise ParameterError(message)
+            raise ParameterError(message.format(*values))
 
     symbolic = {
         "cos": casadi.cos, "sin": casadi.sin, "tan": casadi.tan, "exp": casadi.exp, "log": casadi.log,
         "sqrt": casadi.sqrt, "tanh": casadi.tanh, "atan2": casadi.atan2, "fabs": casadi.fabs,
+        "floor": casadi.floor,
         "fmin": casadi.fmin, "fmax": casadi.fmax, "sign": casadi.sign, "if_else": symbolic_if_else,
         "logic_and": casadi.logic_and, "logic_or": casadi.logic_or, "logic_not": casadi.logic_not,
         "select": symbolic_select, "require": symbolic_require,

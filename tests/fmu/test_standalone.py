@@ -260,6 +260,10 @@ TWIN_PARAMETERS = {  # a motion on every output (the defaults are at rest)
     "mass_spring_damper_1": {"c": [0.5], "k": [20.0]},
     "mass_spring_damper_3": {"c": [0.5, 1.0, 2.0], "k": [20.0, 5.0, 1.0], "integrator": "trapezoidal", "substeps": 2},
     "scara_pid": {"Ki": [50.0, 20.0, 100.0]},  # its integral: a controller's discrete state in C
+    "square_pulse_3": {"period": [0.05, 0.02, 0.1], "duty": [0.3, 0.5, 1.0], "delay": [0.01, 0.0, 0.2],
+                       "offset": [0.1, 0.0, -1.0]},
+    "square_pulse_3r": {"period": [0.002, 0.03, 0.007], "amplitude": [2.0, -1.0, 0.5]},
+    "square_pulse_6": {"period": [0.025] * 6, "delay": [0.0, 0.005, 0.01, 0.015, 0.02, 0.1]},
 }
 
 
@@ -310,7 +314,7 @@ def test_standalone_model_is_its_python_twin(linux_only_dir, tmp_path, name):
 
 # -- bad input, state, several instances -----------------------------------------------------------
 
-def test_bad_parameters_and_calls_are_errors_with_messages(standalone_dir, tmp_path):
+def test_bad_parameters_and_calls_are_errors_with_messages(standalone_dir, linux_only_dir, tmp_path):
     from fmpy.fmi1 import FMICallException
 
     fmu, vr, messages = _logging_instance(standalone.standalone_fmu_path("scara", standalone_dir), tmp_path)
@@ -345,6 +349,17 @@ def test_bad_parameters_and_calls_are_errors_with_messages(standalone_dir, tmp_p
         JointReference3(profile=["step", "quintic", "step"], T=[1.0, 0.0, 1.0])
     assert messages[-1] == (3, str(python_error.value))  # the model's own check, traced into the C
     reference.freeInstance()
+
+    pulse, vr, messages = _logging_instance(
+        standalone.standalone_fmu_path("square_pulse_3", linux_only_dir), tmp_path / "pulse")
+    pulse.setReal([vr["period[2]"]], [0.0])
+    pulse.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        pulse.exitInitializationMode()
+    with pytest.raises(ValueError) as python_error:
+        get_model("square_pulse_3")(period=[5.0, 0.0, 5.0])
+    assert messages[-1] == (3, str(python_error.value)) == (3, "square_pulse_3.period[2] = 0 must be > 0")
+    pulse.freeInstance()
 
 
 def _started(path: Path, tmp_path: Path, name: str):
@@ -417,15 +432,20 @@ def test_nan_input_is_what_the_python_fmu_gives(standalone_dir, tmp_path):
 
 def test_run_with_the_standalone_backend(python_fmu_dir, tmp_path):
     """``run_scenario(..., backend="standalone")`` (the CLI's ``--backend standalone``) builds the
-    standalone FMUs it needs, runs them, records the kind, and gives the Python FMUs' numbers."""
+    standalone FMUs it needs, runs them, records the kind, and gives the Python FMUs' numbers:
+    seed 004 sim 2 (nominal model at 90 %, friction) and sim3_fl (plus the square pulse)."""
     from cosim.runner import run_scenario
 
-    scenario = load_scenario("seed004_scara", stop_time=0.5, cases=["sim2"])
-    python = run_scenario(scenario, cases=["sim2"], fmu_dir=python_fmu_dir)["sim2"]
-    ours = run_scenario(scenario, cases=["sim2"], backend="standalone", fmu_dir=tmp_path)["sim2"]
-    assert ours.metadata["backend"] == "standalone" and python.metadata["backend"] == "fmu"
-    assert standalone.standalone_fmu_state(standalone.standalone_fmu_path("scara", tmp_path)) == "built"
-    assert ours.timeseries.equals(python.timeseries)  # sim 2: nominal model at 90 %, friction 0.2
+    cases = ["sim2", "sim3_fl"]
+    scenario = load_scenario("seed004_scara", stop_time=3.0, cases=cases)  # the pulse falls at 2.5 s
+    python = run_scenario(scenario, cases=cases, fmu_dir=tmp_path / "python")
+    ours = run_scenario(scenario, cases=cases, backend="standalone", fmu_dir=tmp_path / "c")
+    assert standalone.standalone_fmu_state(standalone.standalone_fmu_path("square_pulse_3", tmp_path / "c")) == "built"
+    for case in cases:
+        assert ours[case].metadata["backend"] == "standalone" and python[case].metadata["backend"] == "fmu"
+        assert ours[case].completed and python[case].completed
+        assert ours[case].timeseries.equals(python[case].timeseries), case
+    assert np.ptp(ours["sim3_fl"].timeseries["dist.tau_dist[1]"]) == 1.0  # the pulse acted
 
 
 def test_pid_scenario_with_the_standalone_backend(tmp_path):

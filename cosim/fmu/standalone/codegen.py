@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,7 +55,7 @@ class TracedModel:
     model_class: type
     specs: list[VariableSpec]
     functions: dict[str, Any]  # "output", "derivative", "initial_state", "checks" -> casadi.Function
-    check_messages: list[str]
+    check_messages: list[tuple[str, list[int]]]  # C format, indices in P of the values it prints
     choice_slots: dict[str, int]  # string parameter scalar name -> index in P
     n_states: int
 
@@ -203,8 +204,41 @@ def trace_model(model_class: type) -> TracedModel:
         functions["initial_state"] = function("initial_state", x0)
         functions["advance"] = function("advance", x_next)
     if trace.checks:
-        functions["checks"] = function("checks", [casadi.if_else(c, 1.0, 0.0) for c, _ in trace.checks])
-    return TracedModel(model_class, specs, functions, [m for _, m in trace.checks], choice_slots, n_states)
+        functions["checks"] = function("checks", [casadi.if_else(c, 1.0, 0.0) for c, _, _ in trace.checks])
+    messages = [_c_message(name, message, values, P) for _, message, values in trace.checks]
+    return TracedModel(model_class, specs, functions, messages, choice_slots, n_states)
+
+
+MAX_MESSAGE_VALUES = 4
+
+
+def _c_message(name: str, message: str, values: tuple[Any, ...], P: Any) -> tuple[str, list[int]]:
+    """A check's message as a C format and the indices in ``P`` of the parameters it prints.
+
+    ``message`` is a :func:`plant_models.ops.require` template: each ``{...}`` field shows one
+    of ``values``; a traced value must be a parameter (an element of ``P``), printed with ``%g``.
+    """
+    import casadi
+
+    fields = re.findall(r"\{[^{}]*\}", message)
+    if len(fields) != len(values) or len(values) > MAX_MESSAGE_VALUES:
+        raise BuildError(f"{name}: the check message {message!r} has {len(fields)} fields for {len(values)} values "
+                         f"(at most {MAX_MESSAGE_VALUES})")
+    pieces = re.split(r"\{[^{}]*\}", message)
+    text = pieces[0].replace("%", "%%")
+    indices: list[int] = []
+    for field, value, piece in zip(fields, values, pieces[1:]):
+        if isinstance(value, casadi.SX):
+            index = next((k for k in range(P.numel()) if casadi.is_equal(value, P[k])), None)
+            if index is None:
+                raise BuildError(f"{name}: the check message {message!r} shows a computed value; "
+                                 "only parameters can be shown")
+            text += "%g"
+            indices.append(index)
+        else:
+            text += field.format(value).replace("%", "%%")
+        text += piece.replace("%", "%%")
+    return text, indices
 
 
 def _model_line(error: BaseException) -> str:
@@ -319,7 +353,10 @@ def write_sources(traced: TracedModel, identifier: str, guid: str, directory: Pa
         string_items.append(f"{{{_c_string(s.name)}, {s.value_reference}, {role}, {_c_string(str(s.start))}, "
                             f"rc_choices_{k}, {len(choices)}, {slot}}}")
     lines.append(_c_array("rc_string_parameter", "rc_strings", string_items))
-    lines.append(_c_array("char* const", "rc_check_messages", [_c_string(m) for m in traced.check_messages]))
+    lines.append(_c_array("char* const", "rc_check_messages", [_c_string(m) for m, _ in traced.check_messages]))
+    lines.append(_c_array("int", "rc_check_values",
+                          [", ".join(str(i) for i in (v + [-1] * (MAX_MESSAGE_VALUES - len(v))))
+                           for _, v in traced.check_messages]))
     first = {kind_name: next((s.value_reference for s in specs if s.type == kind_name), len(specs))
              for kind_name in ("Integer", "Boolean", "String")}
     n_of = {role: sum(1 for s in reals if s.role == role) for role in ("input", "output", "parameter")}
@@ -335,7 +372,7 @@ def write_sources(traced: TracedModel, identifier: str, guid: str, directory: Pa
         f"    {_function_entry(prefix, traced, 'derivative')},",
         f"    {_function_entry(prefix, traced, 'initial_state')},",
         f"    {_function_entry(prefix, traced, 'checks')},",
-        f"    {len(traced.check_messages)}, rc_check_messages,",
+        f"    {len(traced.check_messages)}, rc_check_messages, rc_check_values,",
         f"    {_function_entry(prefix, traced, 'advance')}",
         "};",
         "",

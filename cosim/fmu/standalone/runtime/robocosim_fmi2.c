@@ -234,7 +234,12 @@ static int rc_prepare(rc_instance* c) {
         rc_call(c, &m->checks, c->time, c->x, c->check_flags);
         for (k = 0; k < m->n_checks; k++) {
             if (c->check_flags[k] == 0.0) {
-                rc_log(c, fmi2Error, "%s", m->check_messages[k]);
+                double shown[4];
+                for (j = 0; j < 4; j++) {
+                    int index = m->check_values[4 * k + j];
+                    shown[j] = index >= 0 ? c->P[index] : 0.0;
+                }
+                rc_log(c, fmi2Error, m->check_messages[k], shown[0], shown[1], shown[2], shown[3]);
                 return 0;
             }
         }

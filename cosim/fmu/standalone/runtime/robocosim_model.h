@@ -83,7 +83,8 @@ typedef struct {
     rc_function initial_state; /* (t, x, u, P, h) -> x(t0) (plants; controllers with state) */
     rc_function checks;        /* (t, x, u, P, h) -> one flag per check: nonzero = holds */
     int n_checks;
-    const char* const* check_messages;
+    const char* const* check_messages;  /* printf formats of the messages ... */
+    const int* check_values;            /* ... and, 4 per check, the indices in P they print (-1: none) */
     rc_function advance;       /* (t, x, u, P, h) -> x(t + h) (controllers with state) */
 } rc_model;
 
