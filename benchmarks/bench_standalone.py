@@ -9,11 +9,11 @@ Builds both kinds of FMU of seed 004 simulation 1's three models (reference, com
 torque, SCARA) into a temporary folder (the standalone ones for linux64 only), then measures,
 in alternating rounds, the best round of each:
 
-(a) per FMU per step, through our master's call path (``cosim.components.FmuComponent``:
+(a) per FMU per step, through our master's call path (``cosim.engine.fmi2.Fmi2CoSimulationComponent``:
     ``set_inputs``, ``get_outputs``, ``do_step``), each FMU replayed with the inputs it
     receives in the closed loop (recorded from a native run);
 (b) ``do_step`` alone (inputs set once);
-(c) seed 004 simulation 1 through ``cosim.master.simulate``: microseconds per communication
+(c) seed 004 simulation 1 through ``cosim.engine.master.simulate``: microseconds per communication
     step, from the difference of a 10 s and a 2 s run (so set-up and extraction cancel);
 (d) the same closed loop in the C host of the tests (tests/fmu/hosts/fmi2_host.c, compiled
     with Zig, no Python), rows not printed: the FMUs' compiled arithmetic and FMI calls alone.
@@ -37,10 +37,11 @@ from bench_fmu_boundary import SEED004, _replay_inputs  # noqa: E402
 
 
 def _component(name: str, system: Any, path: Path, input_names: list[str]) -> Any:
-    from cosim.components import FmuCache, FmuComponent
+    from cosim.engine.components import FmuCache
+    from cosim.engine.fmi2 import Fmi2CoSimulationComponent
 
     cache = FmuCache()
-    component = FmuComponent(name, system.variables(name), path, dict(system.components[name].parameters), cache)
+    component = Fmi2CoSimulationComponent(name, system.variables(name), path, dict(system.components[name].parameters), cache)
     component.connect_inputs(input_names)
     component.start(0.0, 1e9)
     return component, cache
@@ -69,12 +70,12 @@ def _do_step_alone(component: Any, inputs: Any, h: float) -> float:
     return (time.perf_counter() - started) / len(inputs) * 1e6
 
 
-def _closed_loop(system: Any, cache: Any) -> float:
-    from cosim.master import simulate
+def _closed_loop(system: Any, fmus: dict[str, Path], cache: Any) -> float:
+    from cosim.engine.master import simulate
 
     times = {}
     for stop in (2.0, 10.0):
-        run = simulate(dataclasses.replace(system, stop_time=stop), cache=cache)
+        run = simulate(dataclasses.replace(system, stop_time=stop), fmus=fmus, cache=cache)
         assert run.completed, run.error
         times[stop] = run.wall_time
     return (times[10.0] - times[2.0]) / round(8.0 / system.step) * 1e6
@@ -102,10 +103,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=4000, help="steps per FMU per round")
     args = parser.parse_args(argv)
 
-    from cosim import export
-    from cosim.components import FmuCache
+    from cosim.engine.components import FmuCache
+    from cosim.fmu import build as export
     from cosim.fmu.standalone import build
-    from cosim.scenario import load_scenario
+    from cosim.study.scenario import load_scenario
 
     system = load_scenario(SEED004[0]).cases[SEED004[1]].system
     models = {name: spec.model for name, spec in system.components.items()}
@@ -122,8 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         def keep(key: tuple[str, str, str], value: float) -> None:
             best[key] = min(value, best.get(key, float("inf")))
 
-        systems = {"python": system, "standalone": build.standalone_system(system, tmp)}
-        caches = {kind: FmuCache() for kind in systems}
+        caches = {kind: FmuCache() for kind in paths}
         for _ in range(args.rounds):
             for kind in ("python", "standalone"):
                 for name in models:
@@ -134,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
                     finally:
                         component.close()
                         cache.cleanup()
-                keep((kind, "seed004 sim1", "loop"), _closed_loop(systems[kind], caches[kind]))
+                keep((kind, "seed004 sim1", "loop"), _closed_loop(system, paths[kind], caches[kind]))
         c_host = min(_c_host(system, tmp, tmp / f"host{k}") for k in range(args.rounds))
         for cache in caches.values():
             cache.cleanup()

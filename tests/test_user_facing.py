@@ -15,7 +15,6 @@ import json
 import math
 import os
 import shutil
-import stat
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -30,9 +29,9 @@ from scipy.linalg import expm
 
 import robocosim
 from cosim.cli import main
-from cosim.export import fmu_path
-from cosim.ordering import Feedthrough, fmu_feedthrough
-from cosim.scenario import load_scenario
+from cosim.engine.ordering import Feedthrough, fmu_feedthrough
+from cosim.fmu.build import fmu_path
+from cosim.study.scenario import load_scenario
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -92,7 +91,7 @@ def test_timeseries_files_hold_what_run_returned(written, case):
 def test_the_timeseries_csv_round_trips_awkward_names_and_values(tmp_path):
     """Names that need CSV quoting (a Modelica array ``x[1,2]``, a quote) and values at the
     edges of the doubles read back exactly, with the header pandas would write."""
-    from cosim.results import write_timeseries_csv
+    from cosim.io.results import write_timeseries_csv
 
     values = [0.0, -0.0, 1e-300, 5e-324, 1.7976931348623157e308, 0.1, 1 / 3, -12345678901234.5, float("inf")]
     frame = pd.DataFrame({"fmu.x[1,2]": values, 'a."b"': values[::-1], "plain.q[1]": np.arange(len(values)) * 0.1},
@@ -633,26 +632,20 @@ def test_a_loop_closed_only_by_missing_dependencies_is_broken_with_a_warning(pla
 # -- the README's recipe for a host without Python --------------------------------------------------
 
 def ecos_executable(tmp_path: Path) -> Path:
-    """The ``ecos`` command-line tool: on PATH, or the one ecospy ships (made executable in a
-    copy: the wheel installs it without the executable bit)."""
-    found = shutil.which("ecos")
-    if found:
-        return Path(found)
+    """The ``ecos`` command-line tool (cosim.core.ecos: on PATH, or the one ecospy ships)."""
+    from cosim.core import ecos
+
+    reason = ecos.unavailable()
+    if reason:
+        pytest.skip(reason)
     try:
-        import ecospy
-    except (ImportError, OSError) as error:
-        pytest.skip(f"no ecos executable and ecospy not usable: {error}")
-    shipped = Path(ecospy.__file__).parent / "binaries" / "ecos"
-    if not shipped.is_file():
-        pytest.skip(f"ecospy {getattr(ecospy, '__version__', '')} ships no ecos executable for this platform")
-    copy = tmp_path / "bin" / "ecos"
-    copy.parent.mkdir()
-    shutil.copy2(shipped, copy)
-    copy.chmod(copy.stat().st_mode | stat.S_IXUSR)
-    probe = subprocess.run([copy, "--version"], capture_output=True, text=True)
+        found = ecos.executable(tmp_path / "bin")
+    except ecos.EcosUnavailable as error:
+        pytest.skip(str(error))
+    probe = subprocess.run([found, "--version"], capture_output=True, text=True, env=ecos.cli_environment(python_fmus=False))
     if probe.returncode != 0:
         pytest.skip(f"the ecos executable does not start here: {probe.stderr.strip()[:200]}")
-    return copy
+    return found
 
 
 def readme_recipe() -> str:
@@ -661,6 +654,7 @@ def readme_recipe() -> str:
     block = section[section.index("```bash") + len("```bash"):section.index("```", section.index("```bash") + 7)]
     commands = [line.strip() for line in block.strip().splitlines()]
     assert commands[-1].startswith("ecos simulate") and any("LD_PRELOAD" in c for c in commands)
+    assert any("LD_LIBRARY_PATH" in c for c in commands)  # the TBB of PyPI's wheel, in the environment's lib/
     return "\n".join(commands)
 
 
@@ -672,7 +666,7 @@ def test_the_readme_recipe_runs_an_fmu_in_the_ecos_command_line_tool(tmp_path, f
     work = tmp_path / "host"
     (work / "fmus").mkdir(parents=True)
     shutil.copy2(fmu_path("scara", fmu_dir), work / "fmus" / "robocosim_scara.fmu")
-    env = {key: value for key, value in os.environ.items() if key not in ("PYTHONPATH", "LD_PRELOAD")}
+    env = {key: value for key, value in os.environ.items() if key not in ("PYTHONPATH", "LD_PRELOAD", "LD_LIBRARY_PATH")}
     env["PATH"] = os.pathsep.join([str(ecos.parent), str(Path(sys.executable).parent), env.get("PATH", "")])
     done = subprocess.run(["bash", "-euo", "pipefail", "-c", readme_recipe()], cwd=work, env=env,
                           capture_output=True, text=True, timeout=300)
@@ -694,7 +688,7 @@ def test_a_copied_or_pickled_model_is_its_own_and_goes_on_as_the_original():
     import copy
     import pickle
 
-    from cosim.catalog import models
+    from cosim.core.catalog import models
 
     def copies(model):
         return [copy.deepcopy(model), pickle.loads(pickle.dumps(model))]

@@ -26,11 +26,12 @@ import pytest
 pytest.importorskip("casadi")
 pytest.importorskip("ziglang")
 
-from cosim import export  # noqa: E402
-from cosim.catalog import get_model  # noqa: E402
+from cosim.core.catalog import get_model  # noqa: E402
+from cosim.engine import master  # noqa: E402
+from cosim.fmu import build as export  # noqa: E402
 from cosim.fmu.standalone import build as standalone  # noqa: E402
-from cosim.master import simulate  # noqa: E402
-from cosim.scenario import load_scenario  # noqa: E402
+from cosim.study.runner import simulate  # noqa: E402
+from cosim.study.scenario import load_scenario  # noqa: E402
 from plant_models.scara import Scara  # noqa: E402
 from controller_models.references import JointReference3  # noqa: E402
 
@@ -68,9 +69,17 @@ def seed004_sim1():
 
 @pytest.fixture(scope="session")
 def standalone_run(standalone_dir, seed004_sim1):
-    recording = simulate(standalone.standalone_system(seed004_sim1, standalone_dir))
+    recording = run_standalone(seed004_sim1, standalone_dir)
     assert recording.completed, recording.error
     return recording
+
+
+def run_standalone(system, directory: Path, **options):
+    """``system`` run by the engine with every catalogue model as its standalone FMU from
+    ``directory`` (built there before: the engine never builds)."""
+    fmus = {name: standalone.standalone_fmu_path(spec.model, directory)
+            for name, spec in system.components.items() if spec.model}
+    return master.simulate(system, fmus=fmus, **options)
 
 
 def _unzip(fmu: Path, into: Path) -> Path:
@@ -270,8 +279,8 @@ TWIN_PARAMETERS = {  # a motion on every output (the defaults are at rest)
 @pytest.mark.parametrize("name", sorted(TWIN_PARAMETERS))
 def test_standalone_model_is_its_python_twin(linux_only_dir, tmp_path, name):
     """Random inputs, 300 steps: the standalone FMU's outputs are the Python model's under
-    cosim.fmu_slave.LazyEvaluation (what the Python FMU runs)."""
-    from cosim.fmu_slave import LazyEvaluation
+    cosim.adapter.lazy.LazyEvaluation (what the Python FMU runs)."""
+    from cosim.adapter.lazy import LazyEvaluation
 
     model_class = get_model(name)
     values = TWIN_PARAMETERS[name]
@@ -434,7 +443,7 @@ def test_run_with_the_standalone_backend(python_fmu_dir, tmp_path):
     """``run_scenario(..., backend="standalone")`` (the CLI's ``--backend standalone``) builds the
     standalone FMUs it needs, runs them, records the kind, and gives the Python FMUs' numbers:
     seed 004 sim 2 (nominal model at 90 %, friction) and sim3_fl (plus the square pulse)."""
-    from cosim.runner import run_scenario
+    from cosim.study.runner import run_scenario
 
     cases = ["sim2", "sim3_fl"]
     scenario = load_scenario("seed004_scara", stop_time=3.0, cases=cases)  # the pulse falls at 2.5 s
@@ -451,7 +460,7 @@ def test_run_with_the_standalone_backend(python_fmu_dir, tmp_path):
 def test_pid_scenario_with_the_standalone_backend(tmp_path):
     """The SCARA under PID (a controller with an integrator state) as standalone FMUs: the
     Python FMUs' numbers, bit for bit."""
-    from cosim.runner import run_scenario
+    from cosim.study.runner import run_scenario
 
     scenario = load_scenario("scara_pid_step", stop_time=1.0)
     case = scenario.case_order(None)[0]
@@ -654,7 +663,7 @@ def test_fmpy_source_build_gives_the_same_numbers(standalone_dir, standalone_run
     finally:
         if env_cc is None:
             os.environ.pop("CC", None)
-    recording = simulate(standalone.standalone_system(seed004_sim1, rebuilt))
+    recording = run_standalone(seed004_sim1, rebuilt)
     assert recording.completed, recording.error
     spans = np.ptp(standalone_run.values, axis=0)
     assert np.max(np.abs(recording.values - standalone_run.values) / spans) <= 1e-9

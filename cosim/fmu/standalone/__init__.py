@@ -9,11 +9,10 @@ from cosim.fmu.standalone.build import (
     PLATFORMS,
     build_standalone_fmu,
     build_standalone_fmus,
-    ensure_standalone_system,
+    ensure_standalone_fmus,
     standalone_fmu_path,
     standalone_fmu_state,
     standalone_identifier,
-    standalone_system,
 )
 
 #: the catalogue models whose code traces and whose kind the runtime runs (so far)
@@ -22,4 +21,4 @@ STANDALONE_MODELS = ("scara", "joint_reference_3", "scara_computed_torque", "joi
                      "square_pulse_3", "square_pulse_3r", "square_pulse_6")
 
 __all__ = ["STANDALONE_MODELS", "DEFAULT_PLATFORMS", "PLATFORMS", "build_standalone_fmu", "build_standalone_fmus",
-           "standalone_fmu_path", "standalone_fmu_state", "standalone_identifier", "standalone_system"]
+           "standalone_fmu_path", "standalone_fmu_state", "standalone_identifier", "ensure_standalone_fmus"]

@@ -2,7 +2,7 @@
 
 ``robocosim_<model>_c.fmu`` (FMI 2.0 co-simulation) holds
 
-* ``modelDescription.xml``: the Python FMU's, written by :func:`cosim.export.model_description`
+* ``modelDescription.xml``: the Python FMU's, written by :func:`cosim.fmu.build.model_description`
   (same variables, value references, units, start values, ModelStructure), with this FMU's
   model identifier, generation tool and ``<SourceFiles>``;
 * ``binaries/<platform>/robocosim_<model>_c.{so,dll,dylib}`` for each platform asked for,
@@ -10,7 +10,7 @@
 * ``sources/``: the one translation unit to compile, the CasADi code it includes and the
   generic runtime, so that a tool on another platform builds it (fmpy's source build does);
 * ``resources/robocosim_build.json``: the build record with the digests of the sources it was
-  generated from and of its own contents (:func:`cosim.export.verify_fmu` checks the latter).
+  generated from and of its own contents (:func:`cosim.fmu.build.verify_fmu` checks the latter).
 
 The binaries need nothing but the C runtime and libm: no Python, no numpy.
 """
@@ -33,15 +33,15 @@ from typing import Any, Iterable
 from xml.dom import minidom
 from xml.etree import ElementTree
 
-from cosim import export
-from cosim.catalog import get_model, models
-from cosim.errors import BuildError, ConfigurationError
+from cosim.core.catalog import get_model, models
+from cosim.core.errors import BuildError, ConfigurationError
+from cosim.fmu import build as export
 from cosim.fmu.standalone import codegen
 
 __all__ = ["STANDALONE_SUFFIX", "Platform", "PLATFORMS", "DEFAULT_PLATFORMS", "standalone_identifier",
            "standalone_fmu_path", "standalone_model_description", "compile_binary",
            "build_standalone_fmu", "build_standalone_fmus", "standalone_source_digest",
-           "standalone_fmu_state", "standalone_system", "ensure_standalone_system", "host_platform",
+           "standalone_fmu_state", "ensure_standalone_fmus", "host_platform",
            "zig_version"]
 
 STANDALONE_SUFFIX = "_c"
@@ -111,7 +111,7 @@ def _generator_files() -> list[tuple[str, Path]]:
     here = Path(__file__).parent
     files = [(f"cosim/fmu/standalone/{p.name}", p) for p in sorted(here.glob("*.py"))]
     files += [(f"cosim/fmu/standalone/runtime/{name}", codegen.RUNTIME_DIR / name) for name in codegen.RUNTIME_FILES]
-    files.append(("cosim/export.py", Path(export.__file__)))  # the model description's writer
+    files.append(("cosim/fmu/build.py", Path(export.__file__)))  # the model description's writer
     return files
 
 
@@ -120,14 +120,14 @@ def standalone_source_digest() -> str:
     """SHA-256 over what a standalone FMU is generated from: the model sources, the variable
     layout, the generator and its C runtime, and the CasADi and Zig versions."""
     digest = hashlib.sha256(f"casadi {_casadi_version()}\nzig {zig_version()}\n".encode())
-    for name, path in export._source_files() + _generator_files():
+    for name, path in export._source_files(2) + _generator_files():
         digest.update(name.encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()
 
 
 def standalone_model_description(model_class: type, guid: str, source_files: list[str]) -> bytes:
     """modelDescription.xml of the standalone FMU: the Python FMU's
-    (:func:`cosim.export.model_description`) with this FMU's identifier, generation tool and
+    (:func:`cosim.fmu.build.model_description`) with this FMU's identifier, generation tool and
     ``<SourceFiles>``."""
     root = ElementTree.fromstring(export.model_description(model_class, guid))
     root.set("generationTool", f"robocosim {export._version()} (standalone C: CasADi {_casadi_version()}, "
@@ -179,7 +179,7 @@ def build_standalone_fmu(name: str, directory: Path | None = None, fmi_version: 
     name : str
         Catalogue model name (``"scara"``).
     directory : Path, optional
-        Where FMUs go (default: :func:`cosim.export.default_fmu_dir`).
+        Where FMUs go (default: :func:`cosim.fmu.build.default_fmu_dir`).
     fmi_version : int
         2 (FMI 3.0 standalone FMUs are not built yet).
     platforms : iterable of str
@@ -229,7 +229,7 @@ def build_standalone_fmu(name: str, directory: Path | None = None, fmi_version: 
 
 def standalone_fmu_state(path: Path) -> str:
     """``"built"``, ``"stale"`` (generated from other sources), ``"modified"`` (its contents
-    differ from what was built) or ``"missing"``, as :func:`cosim.export.fmu_state` for Python FMUs."""
+    differ from what was built) or ``"missing"``, as :func:`cosim.fmu.build.fmu_state` for Python FMUs."""
     path = Path(path)
     if not path.is_file():
         return "missing"
@@ -249,7 +249,7 @@ def build_standalone_fmus(names: Iterable[str] | None = None, directory: Path | 
     """Build the standalone FMUs of ``names`` (default: every catalogue model that generates).
 
     With ``force=False`` only missing or stale FMUs are rebuilt; one whose contents changed
-    after its build is refused (:func:`cosim.export.verify_fmu`).
+    after its build is refused (:func:`cosim.fmu.build.verify_fmu`).
     """
     names = list(names) if names is not None else list(models())
     platforms = list(platforms)
@@ -263,21 +263,6 @@ def build_standalone_fmus(names: Iterable[str] | None = None, directory: Path | 
             path = build_standalone_fmu(name, directory, fmi_version, platforms)
         paths.append(path)
     return paths
-
-
-def standalone_system(system: Any, directory: Path | None = None) -> Any:
-    """``system`` (a :class:`cosim.system.SystemDescription`) with every catalogue model run as
-    its standalone FMU from ``directory`` (which must hold them: :func:`build_standalone_fmus`)."""
-    import dataclasses
-
-    components = {}
-    for name, spec in system.components.items():
-        if spec.model is not None:
-            if spec.interface != "cs":
-                raise ConfigurationError(f"{name}: standalone FMUs are co-simulation FMUs only so far")
-            spec = dataclasses.replace(spec, model=None, fmu=standalone_fmu_path(spec.model, directory))
-        components[name] = spec
-    return dataclasses.replace(system, components=components)
 
 
 def host_platform() -> str:
@@ -297,17 +282,19 @@ def host_platform() -> str:
                              f"the FMI 2.0 platforms are {', '.join(DEFAULT_PLATFORMS)}")
 
 
-def ensure_standalone_system(system: Any, directory: Path | None = None) -> Any:
-    """:func:`standalone_system` of ``system``, after building the standalone FMUs it needs that
-    are missing or stale (for this machine's platform) in ``directory``; one whose contents
-    changed after its build is refused."""
+def ensure_standalone_fmus(names: Iterable[str], directory: Path | None = None) -> dict[str, Path]:
+    """The standalone FMU of each catalogue model in ``names`` (name -> path) in ``directory``,
+    built (for this machine's platform) where missing, stale or without this platform's binary;
+    one whose contents changed after its build is refused (:func:`cosim.fmu.build.verify_fmu`)."""
     directory = Path(directory or export.default_fmu_dir())
     here = host_platform()
-    for name in sorted({spec.model for spec in system.components.values() if spec.model}):
+    paths = {}
+    for name in sorted(set(names)):
         path = standalone_fmu_path(name, directory)
         state = standalone_fmu_state(path)
         if state == "modified":
             export.verify_fmu(path)
         if state != "built" or here not in export.build_info(path).get("platforms", []):
             build_standalone_fmu(name, directory, platforms=[here])
-    return standalone_system(system, directory)
+        paths[name] = path
+    return paths

@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from cosim.errors import BuildError
-from cosim.fmu_slave import VariableSpec, variable_layout
+from cosim.adapter.layout import VariableSpec, variable_layout
+from cosim.core.errors import BuildError
 from plant_models import ops
 from plant_models.base import Plant
 

@@ -4,7 +4,7 @@
  * `RC_MODEL` (robocosim_model.h), which the including translation unit defines:
  *
  * - value references: Real inputs, Real outputs, Real parameters (value reference = index in
- *   `real`), then Integer, Boolean and String parameters -- cosim.fmu_slave.variable_layout;
+ *   `real`), then Integer, Boolean and String parameters -- cosim.adapter.layout.variable_layout;
  * - outputs are evaluated when read while stale; they go stale when time advances and, with
  *   direct feedthrough, when an input is set (LazyEvaluation);
  * - a plant integrates its states over each communication step with RK4 or the trapezoidal
