@@ -30,7 +30,7 @@ def _build(args: argparse.Namespace) -> int:
     if args.standalone:
         from cosim.fmu.standalone import DEFAULT_PLATFORMS, STANDALONE_MODELS, build_standalone_fmus
 
-        names = args.models or list(STANDALONE_MODELS)
+        names = args.models or list(models())
     else:
         names = args.models or list(models())
         if args.platform:
@@ -38,12 +38,28 @@ def _build(args: argparse.Namespace) -> int:
     for name in names:
         get_model(name)  # unknown model: one line, before building anything
     check_fmu_dir(directory)
+    problems = 0
     if args.standalone:
-        paths = build_standalone_fmus(names, directory, fmi_version=args.fmi,
-                                      platforms=args.platform or DEFAULT_PLATFORMS)
+        from cosim.core.errors import BuildError
+
+        if len(names) == 1:  # one model asked for: its error is the command's one line
+            paths = build_standalone_fmus(names, directory, fmi_version=args.fmi,
+                                          platforms=args.platform or DEFAULT_PLATFORMS)
+        else:  # several: build what generates, one line on stderr for each model that does not
+            paths = []
+            for name in names:
+                try:
+                    paths += build_standalone_fmus([name], directory, fmi_version=args.fmi,
+                                                   platforms=args.platform or DEFAULT_PLATFORMS)
+                except BuildError as error:
+                    problems += 1
+                    print(f"robocosim: {error}".splitlines()[0], file=sys.stderr)
+            if problems:
+                print(f"robocosim: {problems} of {len(names)} model(s) not generated as standalone FMUs "
+                      f"(those that generate: {', '.join(n for n in STANDALONE_MODELS if n in names)})",
+                      file=sys.stderr)
     else:
         paths = build_fmus(names, directory, force=True, progress=not args.quiet, fmi_version=args.fmi)
-    problems = 0
     for path in paths:
         issues = validate_fmu(str(path))
         problems += len(issues)
@@ -71,10 +87,14 @@ def _list(args: argparse.Namespace) -> int:
         directory = Path(args.fmu_dir) if args.fmu_dir else default_fmu_dir()
         catalogue = models()
         width = max(map(len, catalogue), default=0)
-        print(f"models (FMU robocosim_<name>.fmu in {directory}; robocosim info NAME for its variables):")
+        from cosim.fmu.standalone import standalone_state
+
+        print(f"models (FMU robocosim_<name>.fmu in {directory}, then its standalone C FMU robocosim_<name>_c.fmu, "
+              "n/a: not generated yet; robocosim info NAME for its variables):")
         for name, cls in catalogue.items():
             state = fmu_state(fmu_path(name, directory)).replace("missing", "-")
-            print(f"  {name:<{width}}  {cls.kind:<11} {state:<8}  {cls.description}")
+            c_state = standalone_state(name, directory).replace("missing", "-")
+            print(f"  {name:<{width}}  {cls.kind:<11} {state:<8} c:{c_state:<8}  {cls.description}")
     return 0
 
 
@@ -92,6 +112,15 @@ def _info(args: argparse.Namespace) -> int:
         for version, interfaces in model_interfaces(cls).items():
             identifier = model_identifier(cls, 3 if version == "FMI 3.0" else 2)
             print(f"{version}: {identifier}.fmu, {' and '.join(names[i] for i in interfaces)}")
+        from cosim.fmu.build import default_fmu_dir
+        from cosim.fmu.standalone import STANDALONE_MODELS, standalone_identifier, standalone_state
+
+        if args.name in STANDALONE_MODELS:
+            state = standalone_state(args.name, default_fmu_dir())
+            print(f"standalone C: {standalone_identifier(cls)}.fmu, FMI 2.0 co-simulation ({state} in "
+                  f"{default_fmu_dir()}; robocosim build --standalone {args.name})")
+        else:
+            print("standalone C: not generated yet (robocosim build --standalone says why)")
         for title, ports in (("inputs", cls.inputs), ("outputs", cls.outputs)):
             print(f"{title}:")
             for port in ports:
@@ -207,7 +236,7 @@ def _export_ssp(args: argparse.Namespace) -> int:
 
     path = export_scenario_ssp(args.scenario, args.case, args.set, Path(args.out), args.fmi,
                                fmu_dir=Path(args.fmu_dir) if args.fmu_dir else None, stop_time=args.stop_time,
-                               step=args.step, parameter_files=args.ssv)
+                               step=args.step, parameter_files=args.ssv, standalone=args.standalone)
     print(f"{path}  (run it here with: robocosim run {path}; docs/ssp.md for libcosim, ecos, fmpy)")
     return 0
 
@@ -355,6 +384,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of the FMUs inside (default 2)")
     p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
     p.add_argument("--ssv", action="store_true", help="parameter values in .ssv files instead of inline")
+    p.add_argument("--standalone", action="store_true",
+                   help="ship the models' standalone C FMUs (robocosim_<model>_c.fmu, every FMI 2.0 platform) "
+                        "instead of the Python FMUs")
     p.add_argument("-o", "--out", required=True, help="the .ssp file to write")
     p.set_defaults(func=_export_ssp)
 

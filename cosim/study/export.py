@@ -20,7 +20,7 @@ __all__ = ["export_scenario_ssp"]
 def export_scenario_ssp(scenario: str | os.PathLike, case: str | None = None, assignments: list[str] | None = None,
                         out: str | os.PathLike | None = None, fmi_version: int = 2, *, fmu_dir: Path | None = None,
                         stop_time: float | None = None, step: float | None = None,
-                        parameter_files: bool = False) -> Path:
+                        parameter_files: bool = False, standalone: bool = False) -> Path:
     """Export one case of a scenario as an SSP 1.0 archive (``robocosim export-ssp``).
 
     Parameters
@@ -41,6 +41,9 @@ def export_scenario_ssp(scenario: str | os.PathLike, case: str | None = None, as
         Override the experiment's stop time and communication step.
     parameter_files : bool
         Parameter bindings as ``.ssv`` files instead of inline.
+    standalone : bool
+        Ship the catalogue models' standalone C FMUs (:mod:`cosim.fmu.standalone`) instead of
+        their Python FMUs; built where missing or stale, with every FMI 2.0 platform's binary.
 
     Returns
     -------
@@ -63,7 +66,7 @@ def export_scenario_ssp(scenario: str | os.PathLike, case: str | None = None, as
     if fmi_version != 2:
         raise ConfigurationError(f"--fmi {fmi_version}: only FMI 2.0 FMUs can be exported so far")
     system = loaded.cases[case].system
-    fmu_paths = fmus_of(system, fmu_dir)
+    fmu_paths = fmus_of(system, fmu_dir, standalone=standalone, every_platform=True)
     origin = {"scenario": loaded.name, "case": case, "title": loaded.cases[case].title,
               "assignments": list(assignments or [])}
     return write_ssp(system, fmu_paths, out, extra_annotation=origin, parameter_files=parameter_files,

@@ -78,11 +78,12 @@ def prepare_fmus(systems: Iterable[SystemDescription], fmu_dir: Path | None, pro
 
 
 def fmus_of(system: SystemDescription, fmu_dir: Path | None = None, fmi_version: int = 2,
-            progress: bool = False, standalone: bool = False) -> dict[str, Path]:
+            progress: bool = False, standalone: bool = False, every_platform: bool = False) -> dict[str, Path]:
     """The FMU of every catalogue component of ``system`` (instance name -> path), built into
     ``fmu_dir`` where missing or stale, of the FMI version the engine runs it as
     (:func:`cosim.engine.master.fmi_versions`); with ``standalone``, its standalone C FMU
-    (:func:`cosim.fmu.standalone.ensure_standalone_fmus`, FMI 2.0 co-simulation)."""
+    (:func:`cosim.fmu.standalone.ensure_standalone_fmus`, FMI 2.0 co-simulation), with this
+    machine's binary or, ``every_platform``, every FMI 2.0 platform's (to ship them)."""
 
     versions = fmi_versions(system, fmi_version)
     if standalone:
@@ -92,7 +93,8 @@ def fmus_of(system: SystemDescription, fmu_dir: Path | None = None, fmi_version:
             name = next(n for n, v in versions.items() if v != 2)
             raise ConfigurationError(f"{name}: standalone FMUs are FMI 2.0 co-simulation FMUs only so far "
                                      "(no FMI 3.0, no model exchange)")
-        built = ensure_standalone_fmus([system.components[n].model for n in versions], fmu_dir)
+        built = ensure_standalone_fmus([system.components[n].model for n in versions], fmu_dir,
+                                       every_platform=every_platform)
         return {n: built[system.components[n].model] for n in versions}
     paths: dict[str, Path] = {}
     for version in (2, 3):

@@ -7,18 +7,16 @@ it with its sources. The generic C (FMI shell, parameters, integrators) is in ``
 from cosim.fmu.standalone.build import (
     DEFAULT_PLATFORMS,
     PLATFORMS,
+    STANDALONE_MODELS,
     build_standalone_fmu,
     build_standalone_fmus,
     ensure_standalone_fmus,
     standalone_fmu_path,
     standalone_fmu_state,
     standalone_identifier,
+    standalone_state,
 )
 
-#: the catalogue models whose code traces and whose kind the runtime runs (so far)
-STANDALONE_MODELS = ("scara", "joint_reference_3", "scara_computed_torque", "joint_reference_3r",
-                     "joint_reference_6", "mass_spring_damper_1", "mass_spring_damper_3", "scara_pid",
-                     "square_pulse_3", "square_pulse_3r", "square_pulse_6")
-
 __all__ = ["STANDALONE_MODELS", "DEFAULT_PLATFORMS", "PLATFORMS", "build_standalone_fmu", "build_standalone_fmus",
-           "standalone_fmu_path", "standalone_fmu_state", "standalone_identifier", "ensure_standalone_fmus"]
+           "standalone_fmu_path", "standalone_fmu_state", "standalone_identifier", "ensure_standalone_fmus",
+           "standalone_state"]

@@ -38,13 +38,19 @@ from cosim.core.errors import BuildError, ConfigurationError
 from cosim.fmu import build as export
 from cosim.fmu.standalone import codegen
 
-__all__ = ["STANDALONE_SUFFIX", "Platform", "PLATFORMS", "DEFAULT_PLATFORMS", "standalone_identifier",
+__all__ = ["STANDALONE_SUFFIX", "STANDALONE_MODELS", "standalone_state", "Platform", "PLATFORMS", "DEFAULT_PLATFORMS", "standalone_identifier",
            "standalone_fmu_path", "standalone_model_description", "compile_binary",
            "build_standalone_fmu", "build_standalone_fmus", "standalone_source_digest",
            "standalone_fmu_state", "ensure_standalone_fmus", "host_platform",
            "zig_version"]
 
 STANDALONE_SUFFIX = "_c"
+
+#: the catalogue models whose code traces and whose kind the runtime runs (so far); the
+#: others fail to build with one line naming the model and what does not trace
+STANDALONE_MODELS = ("scara", "joint_reference_3", "scara_computed_torque", "joint_reference_3r",
+                     "joint_reference_6", "mass_spring_damper_1", "mass_spring_damper_3", "scara_pid",
+                     "square_pulse_3", "square_pulse_3r", "square_pulse_6")
 
 
 @dataclass(frozen=True)
@@ -243,6 +249,18 @@ def standalone_fmu_state(path: Path) -> str:
     return "built"
 
 
+def standalone_state(name: str, directory: Path | None = None) -> str:
+    """What ``robocosim list`` says of the standalone FMU of catalogue model ``name``: its
+    :func:`standalone_fmu_state`, ``"n/a"`` for a model that does not generate yet, or
+    ``"unavailable"`` where robocosim[standalone] (CasADi, Zig) is not installed."""
+    if name not in STANDALONE_MODELS:
+        return "n/a"
+    try:
+        return standalone_fmu_state(standalone_fmu_path(name, directory))
+    except BuildError:
+        return "unavailable"
+
+
 def build_standalone_fmus(names: Iterable[str] | None = None, directory: Path | None = None,
                           fmi_version: int = 2, platforms: Iterable[str] = DEFAULT_PLATFORMS,
                           force: bool = True) -> list[Path]:
@@ -282,19 +300,21 @@ def host_platform() -> str:
                              f"the FMI 2.0 platforms are {', '.join(DEFAULT_PLATFORMS)}")
 
 
-def ensure_standalone_fmus(names: Iterable[str], directory: Path | None = None) -> dict[str, Path]:
+def ensure_standalone_fmus(names: Iterable[str], directory: Path | None = None,
+                           every_platform: bool = False) -> dict[str, Path]:
     """The standalone FMU of each catalogue model in ``names`` (name -> path) in ``directory``,
-    built (for this machine's platform) where missing, stale or without this platform's binary;
-    one whose contents changed after its build is refused (:func:`cosim.fmu.build.verify_fmu`)."""
+    built where missing, stale or without this machine's binary (``every_platform``: without
+    the binary of every FMI 2.0 platform, :data:`DEFAULT_PLATFORMS`); one whose contents
+    changed after its build is refused (:func:`cosim.fmu.build.verify_fmu`)."""
     directory = Path(directory or export.default_fmu_dir())
-    here = host_platform()
+    wanted = list(DEFAULT_PLATFORMS) if every_platform else [host_platform()]
     paths = {}
     for name in sorted(set(names)):
         path = standalone_fmu_path(name, directory)
         state = standalone_fmu_state(path)
         if state == "modified":
             export.verify_fmu(path)
-        if state != "built" or here not in export.build_info(path).get("platforms", []):
-            build_standalone_fmu(name, directory, platforms=[here])
+        if state != "built" or not set(wanted) <= set(export.build_info(path).get("platforms", [])):
+            build_standalone_fmu(name, directory, platforms=wanted)
         paths[name] = path
     return paths
