@@ -11,6 +11,7 @@ once per session for the three FMI 2.0 platforms (:func:`standalone_dir`).
 from __future__ import annotations
 
 import ctypes
+import json
 import math
 import os
 import shutil
@@ -667,3 +668,94 @@ def test_fmpy_source_build_gives_the_same_numbers(standalone_dir, standalone_run
     assert recording.completed, recording.error
     spans = np.ptp(standalone_run.values, axis=0)
     assert np.max(np.abs(recording.values - standalone_run.values) / spans) <= 1e-9
+
+
+# -- one source of truth: an edit of the Python code reaches the C ------------------------------------
+
+#: per model family that generates: one constant in its Python code, old -> new text
+SINGLE_SOURCE_EDITS = {
+    "SCARA (plant; also the computed torque's nominal model)":
+        ("plant_models/scara.py", "self._b = (p.m2 / 2 + p.m3)", "self._b = (p.m2 / 3 + p.m3)"),
+    "references": ("controller_models/references.py", "(10.0 - 15.0 * s + 6.0 * s * s)",
+                   "(10.0 - 15.0 * s + 6.5 * s * s)"),
+    "disturbances": ("plant_models/disturbances.py", "offset + ops.if_else(high, amplitude, 0.0)",
+                     "offset + ops.if_else(high, 0.5 * amplitude, 0.0)"),
+    "computed torque": ("controller_models/computed_torque.py", "kd * (vr - v) + kp * (r - x)",
+                        "kd * (vr - v) + 0.5 * kp * (r - x)"),
+    "PID": ("controller_models/pid.py", "command = kp * e + kd * (vr - v) + ki * integral",
+            "command = kp * e + 0.5 * kd * (vr - v) + ki * integral"),
+}
+
+#: the models the edits reach, with start values that make every output move
+SINGLE_SOURCE_MODELS = {
+    "scara": {},
+    "joint_reference_3": {f"{key}[{i}]": value for i in (1, 2, 3)
+                          for key, value in (("profile", "quintic"), ("q1", 1.0), ("T", 0.2 * i), ("t0", 0.0))},
+    "square_pulse_3": {"period[1]": 0.05, "period[2]": 0.1, "period[3]": 0.02},
+    "scara_computed_torque": {},
+    "scara_pid": {"Ki[1]": 10.0},
+}
+
+_TWIN_SCRIPT = r"""
+import json, sys
+from pathlib import Path
+import numpy as np
+import fmpy
+import cosim
+from cosim.core.catalog import get_model
+from cosim.fmu.build import build_fmus, fmu_path
+from cosim.fmu.standalone import build_standalone_fmus, standalone_fmu_path
+
+plan, out = json.loads(sys.argv[1]), Path(sys.argv[2])
+build_fmus(list(plan), out, force=True)
+build_standalone_fmus(list(plan), out, platforms=["linux64"])
+result = {"cosim": cosim.__file__}
+for name, start in plan.items():
+    cls = get_model(name)
+    inputs = [n for port in cls.inputs for n in port.scalar_names()]
+    outputs = [n for port in cls.outputs for n in port.scalar_names()]
+    t = np.round(np.arange(301) * 1e-3, 12)
+    signals = None
+    if inputs:
+        signals = np.zeros(len(t), dtype=[("time", float)] + [(n, float) for n in inputs])
+        signals["time"] = t
+        rng = np.random.default_rng(3)
+        for n in inputs:
+            signals[n] = rng.normal(size=len(t))
+    for kind, path in (("python", fmu_path(name, out)), ("standalone", standalone_fmu_path(name, out))):
+        run = fmpy.simulate_fmu(str(path), stop_time=0.3, step_size=1e-3, output_interval=1e-3,
+                                start_values=start, input=signals, output=outputs)
+        result[f"{name}/{kind}"] = np.column_stack([run[n] for n in outputs]).tolist()
+print(json.dumps(result))
+"""
+
+
+def _twin_outputs(root: Path, out: Path) -> dict[str, np.ndarray]:
+    env = dict(os.environ, PYTHONPATH=str(root))
+    env.pop("ROBOCOSIM_FMU_DIR", None)
+    done = subprocess.run([sys.executable, "-c", _TWIN_SCRIPT, json.dumps(SINGLE_SOURCE_MODELS), str(out)],
+                          cwd=root, env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-3000:]
+    result = json.loads(done.stdout.splitlines()[-1])
+    assert Path(result.pop("cosim")).resolve().is_relative_to(root.resolve())  # the copy ran, not ours
+    return {key: np.array(value) for key, value in result.items()}
+
+
+def test_one_constant_edited_in_the_python_code_changes_both_fmus_alike(package_copy, tmp_path):
+    """For each family that generates, one constant of its Python code edited in a copy of
+    the tree: after ``build``, the Python FMU's outputs change, and the standalone FMU's
+    outputs are still the Python FMU's (to 1e-12), before and after: the C is generated from
+    the edited code, not typed again."""
+    before = _twin_outputs(package_copy, tmp_path / "before")
+    for family, (relative, old, new) in SINGLE_SOURCE_EDITS.items():
+        path = package_copy / relative
+        text = path.read_text()
+        assert text.count(old) == 1, (family, old)
+        path.write_text(text.replace(old, new))
+    after = _twin_outputs(package_copy, tmp_path / "after")
+    for name in SINGLE_SOURCE_MODELS:
+        python_before, python_after = before[f"{name}/python"], after[f"{name}/python"]
+        assert np.ptp(python_before, axis=0).max() > 0, name  # the outputs move
+        assert np.abs(python_after - python_before).max() > 1e-6, name  # the edit changed the model
+        for outputs, python in ((before, python_before), (after, python_after)):
+            np.testing.assert_allclose(outputs[f"{name}/standalone"], python, rtol=1e-12, atol=1e-12, err_msg=name)
