@@ -453,6 +453,7 @@ def test_run_with_the_standalone_backend(python_fmu_dir, tmp_path):
     assert standalone.standalone_fmu_state(standalone.standalone_fmu_path("square_pulse_3", tmp_path / "c")) == "built"
     for case in cases:
         assert ours[case].metadata["backend"] == "standalone" and python[case].metadata["backend"] == "fmu"
+        assert ours[case].metadata["fmu_kind"] == "standalone" and python[case].metadata["fmu_kind"] == "python"
         assert ours[case].completed and python[case].completed
         assert ours[case].timeseries.equals(python[case].timeseries), case
     assert np.ptp(ours["sim3_fl"].timeseries["dist.tau_dist[1]"]) == 1.0  # the pulse acted
@@ -759,3 +760,109 @@ def test_one_constant_edited_in_the_python_code_changes_both_fmus_alike(package_
         assert np.abs(python_after - python_before).max() > 1e-6, name  # the edit changed the model
         for outputs, python in ((before, python_before), (after, python_after)):
             np.testing.assert_allclose(outputs[f"{name}/standalone"], python, rtol=1e-12, atol=1e-12, err_msg=name)
+
+
+# -- other engines: exported SSPs of standalone FMUs ---------------------------------------------------
+
+SSP_STEP, SSP_STEPS = 1e-3, 500  # 0.5 s
+SSP_Q = [f"plant.q[{i}]" for i in (1, 2, 3)]
+
+
+@pytest.fixture(scope="session")
+def standalone_ssps(standalone_dir, python_fmu_dir, tmp_path_factory):
+    """case -> (the standalone .ssp, our master on it, our master on the Python FMUs' .ssp)."""
+    from engines import run_robocosim
+
+    from cosim.study.export import export_scenario_ssp
+
+    directory = tmp_path_factory.mktemp("standalone_ssp")
+    result = {}
+    for case in ("sim1", "sim3_fl"):
+        ours = export_scenario_ssp("seed004_scara", case, [], directory / f"{case}_c.ssp", fmu_dir=standalone_dir,
+                                   stop_time=SSP_STEPS * SSP_STEP, standalone=True)
+        python = export_scenario_ssp("seed004_scara", case, [], directory / f"{case}.ssp", fmu_dir=python_fmu_dir,
+                                     stop_time=SSP_STEPS * SSP_STEP)
+        result[case] = (ours, run_robocosim(ours, SSP_STEP, SSP_STEPS, SSP_Q),
+                        run_robocosim(python, SSP_STEP, SSP_STEPS, SSP_Q))
+    return result
+
+
+@pytest.mark.parametrize("case", ["sim1", "sim3_fl"])
+def test_standalone_ssp_carries_the_c_fmus_and_runs_as_the_python_ssp(standalone_ssps, case):
+    path, ours, python = standalone_ssps[case]
+    with zipfile.ZipFile(path) as archive:
+        fmus = [n for n in archive.namelist() if n.endswith(".fmu")]
+    assert fmus and all(n.endswith("_c.fmu") for n in fmus), fmus
+    assert np.abs(ours.values - python.values).max() <= 1e-9
+
+
+@pytest.mark.parametrize("engine", ["libcosim", "ecos", "ecos-cli", "fmpy"])
+@pytest.mark.parametrize("case", ["sim1", "sim3_fl"])
+def test_other_engines_run_the_standalone_ssp(standalone_ssps, case, engine, monkeypatch):
+    """libcosim and ecos run the standalone SSP as our Jacobi to 1e-9 (ecos's command line
+    writes six decimals); fmpy's simulate_ssp as our Jacobi started from zero inputs, as for
+    the Python FMUs (tests/test_engines.py)."""
+    import engines
+
+    reason = engines.available(engine)
+    if reason:
+        pytest.skip(reason)
+    path, ours, _ = standalone_ssps[case]
+    if engine == "libcosim":
+        theirs = engines.run_libcosim(path, SSP_STEP, SSP_STEPS, SSP_Q)
+        assert np.abs(theirs.values - ours.values).max() <= 1e-9
+    elif engine == "ecos":
+        theirs = engines.run_ecos(path, SSP_STEP, SSP_STEPS, SSP_Q)
+        assert np.abs(theirs.values - ours.values).max() <= 1e-9
+    elif engine == "ecos-cli":
+        theirs = engines.run_ecos_cli(path, SSP_STEP, SSP_STEPS, SSP_Q)
+        rows = len(theirs.time)
+        assert rows >= SSP_STEPS
+        assert np.abs(theirs.values - ours.values[:rows]).max() <= 0.5e-6 + 1e-12
+    else:
+        engines.fmpy_sets_strings(monkeypatch)
+        theirs = engines.run_fmpy(path, SSP_STEP, SSP_STEPS, SSP_Q, strings=True)
+        engines.jacobi_from_zero_inputs(monkeypatch)
+        zero_start = engines.run_robocosim(path, SSP_STEP, SSP_STEPS, SSP_Q)
+        assert np.abs(theirs.values - zero_start.values[1:]).max() <= 1e-9
+
+
+# -- list, info, build: the CLI ------------------------------------------------------------------------
+
+def test_list_and_info_show_the_standalone_fmus(standalone_dir, tmp_path, capsys, monkeypatch):
+    from cosim import cli
+
+    assert cli.main(["list", "--models", "--fmu-dir", str(standalone_dir)]) == 0
+    lines = {line.split()[0]: line.split() for line in capsys.readouterr().out.splitlines() if line.startswith("  ")}
+    assert lines["scara"][3] == "c:built" and lines["scara"][2] == "-"  # no Python FMU there
+    assert lines["scara_pid"][3] == "c:-"  # generates, not built there
+    assert lines["revolute"][3] == "c:n/a"  # does not generate yet
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    original = standalone.standalone_fmu_path("scara", standalone_dir)
+    with zipfile.ZipFile(original) as source, zipfile.ZipFile(copy / original.name, "w") as target:
+        for item in source.infolist():
+            data = source.read(item.filename)
+            target.writestr(item, data + b"\n" if item.filename.endswith("modelDescription.xml") else data)
+    assert cli.main(["list", "--models", "--fmu-dir", str(copy)]) == 0
+    lines = {line.split()[0]: line.split() for line in capsys.readouterr().out.splitlines() if line.startswith("  ")}
+    assert lines["scara"][3] == "c:modified"
+    monkeypatch.setenv("ROBOCOSIM_FMU_DIR", str(standalone_dir))
+    assert cli.main(["info", "scara"]) == 0
+    assert "standalone C: robocosim_scara_c.fmu, FMI 2.0 co-simulation (built in" in capsys.readouterr().out
+    assert cli.main(["info", "revolute"]) == 0
+    assert "standalone C: not generated yet" in capsys.readouterr().out
+
+
+def test_build_of_a_model_that_does_not_generate_is_one_line_naming_it(tmp_path, capsys):
+    from cosim import cli
+
+    assert cli.main(["build", "--standalone", "--platform", "linux64", "--out", str(tmp_path), "revolute"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("robocosim: ") and "revolute" in err[0], err
+    assert cli.main(["build", "--standalone", "--platform", "linux64", "--out", str(tmp_path),
+                     "square_pulse_6", "band_limited_noise_6"]) == 1
+    captured = capsys.readouterr()
+    assert "square_pulse_6_c.fmu  ok" in captured.out
+    errors = captured.err.strip().splitlines()
+    assert errors[0].startswith("robocosim: band_limited_noise_6: ") and "1 of 2 model(s)" in errors[1], errors
