@@ -48,19 +48,35 @@ FMI2_FUNCTIONS = (
     "fmi2GetRealStatus fmi2GetIntegerStatus fmi2GetBooleanStatus fmi2GetStringStatus").split()
 
 
+def _built_once(tmp_path_factory, name: str, build) -> Path:
+    """``build(directory)`` once per test session, also when pytest-xdist runs it in several
+    workers (they share the session's temporary root; the first one builds under a lock):
+    the slice's first Zig build for three targets is the file's most expensive step."""
+    import fcntl
+
+    shared = os.environ.get("PYTEST_XDIST_WORKER") is not None
+    root = tmp_path_factory.getbasetemp().parent if shared else tmp_path_factory.getbasetemp()
+    directory = root / name
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (directory / "done").is_file():
+            shutil.rmtree(directory, ignore_errors=True)
+            directory.mkdir()
+            build(directory)
+            (directory / "done").touch()
+    return directory
+
+
 @pytest.fixture(scope="session")
 def standalone_dir(tmp_path_factory) -> Path:
     """The slice's standalone FMUs, built once, with binaries for every FMI 2.0 platform."""
-    directory = tmp_path_factory.mktemp("standalone_fmus")
-    standalone.build_standalone_fmus(SLICE, directory, platforms=standalone.DEFAULT_PLATFORMS)
-    return directory
+    return _built_once(tmp_path_factory, "standalone_fmus", lambda directory: standalone.build_standalone_fmus(
+        SLICE, directory, platforms=standalone.DEFAULT_PLATFORMS))
 
 
 @pytest.fixture(scope="session")
 def python_fmu_dir(tmp_path_factory) -> Path:
-    directory = tmp_path_factory.mktemp("python_fmus")
-    export.build_fmus(SLICE, directory)
-    return directory
+    return _built_once(tmp_path_factory, "python_fmus", lambda directory: export.build_fmus(SLICE, directory))
 
 
 @pytest.fixture(scope="session")
@@ -98,9 +114,10 @@ def _zig(*arguments: str, cwd: Path | None = None) -> None:
 
 # -- the description: the Python FMU's contract ----------------------------------------------------
 
-@pytest.mark.parametrize("name", SLICE)
-def test_model_description_is_the_python_fmus(standalone_dir, name):
-    with zipfile.ZipFile(standalone.standalone_fmu_path(name, standalone_dir)) as archive:
+@pytest.mark.parametrize("name", standalone.STANDALONE_MODELS)
+def test_model_description_is_the_python_fmus(request, name):
+    directory = request.getfixturevalue("standalone_dir" if name in SLICE else "linux_only_dir")
+    with zipfile.ZipFile(standalone.standalone_fmu_path(name, directory)) as archive:
         ours = ElementTree.fromstring(archive.read("modelDescription.xml"))
     python = ElementTree.fromstring(export.model_description(get_model(name), ours.get("guid")))
     for section in ("ModelVariables", "ModelStructure", "UnitDefinitions", "DefaultExperiment", "LogCategories"):
@@ -114,11 +131,13 @@ def test_model_description_is_the_python_fmus(standalone_dir, name):
     assert "pythonfmu" not in ours.get("generationTool")
 
 
-@pytest.mark.parametrize("name", SLICE)
-def test_fmpy_validates_the_standalone_fmu(standalone_dir, name):
+@pytest.mark.parametrize("name", standalone.STANDALONE_MODELS)
+def test_fmpy_validates_the_standalone_fmu(request, name):
+    """Every standalone FMU there is: 0 problems (the slice with three platforms' binaries)."""
     from fmpy.validation import validate_fmu
 
-    assert validate_fmu(str(standalone.standalone_fmu_path(name, standalone_dir))) == []
+    directory = request.getfixturevalue("standalone_dir" if name in SLICE else "linux_only_dir")
+    assert validate_fmu(str(standalone.standalone_fmu_path(name, directory))) == []
 
 
 def test_build_record_and_state(standalone_dir, tmp_path):
@@ -257,10 +276,8 @@ def linux_only_dir(tmp_path_factory) -> Path:
     """The other standalone models, linux64 only (one Zig target: the session's cache is warm)."""
     from cosim.fmu.standalone import STANDALONE_MODELS
 
-    directory = tmp_path_factory.mktemp("standalone_linux")
-    standalone.build_standalone_fmus([m for m in STANDALONE_MODELS if m not in SLICE], directory,
-                                     platforms=["linux64"])
-    return directory
+    return _built_once(tmp_path_factory, "standalone_linux", lambda directory: standalone.build_standalone_fmus(
+        [m for m in STANDALONE_MODELS if m not in SLICE], directory, platforms=["linux64"]))
 
 
 TWIN_PARAMETERS = {  # a motion on every output (the defaults are at rest)
@@ -323,6 +340,40 @@ def test_standalone_model_is_its_python_twin(linux_only_dir, tmp_path, name):
 
 
 # -- bad input, state, several instances -----------------------------------------------------------
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("name", [m for m in standalone.STANDALONE_MODELS if get_model(m).inputs])
+def test_nonfinite_input_gives_what_the_python_model_gives(request, tmp_path, name, bad):
+    """One input element NaN or infinite from step 5 on: the standalone FMU gives the Python
+    model's outputs under LazyEvaluation (a clip, a pass-through or a NaN state: the same),
+    NaN where NaN, and stays callable; never an abort."""
+    from cosim.adapter.lazy import LazyEvaluation
+
+    directory = request.getfixturevalue("standalone_dir" if name in SLICE else "linux_only_dir")
+    model_class = get_model(name)
+    model = model_class()
+    model.reset(0.0)
+    lazy = LazyEvaluation(model, 0.0)
+    fmu, vr = _started(standalone.standalone_fmu_path(name, directory), tmp_path, "bad")
+    inputs = [vr[n] for port in model_class.inputs for n in port.scalar_names()]
+    outputs = [vr[n] for port in model_class.outputs for n in port.scalar_names()]
+    rng = np.random.default_rng(11)
+    h = 1e-3
+    with np.errstate(all="ignore"):
+        for k in range(20):
+            u = rng.normal(size=len(inputs))
+            if k >= 5:
+                u[0] = bad
+            model.u[:] = u
+            lazy.inputs_changed()
+            fmu.setReal(inputs, u.tolist())
+            np.testing.assert_allclose(fmu.getReal(outputs), lazy.outputs(), rtol=1e-13, atol=1e-13,
+                                       equal_nan=True, err_msg=f"step {k}")
+            lazy.step(k * h, h)
+            fmu.doStep(k * h, h)
+    fmu.terminate()
+    fmu.freeInstance()
+
 
 def test_bad_parameters_and_calls_are_errors_with_messages(standalone_dir, linux_only_dir, tmp_path):
     from fmpy.fmi1 import FMICallException
@@ -456,6 +507,7 @@ def test_run_with_the_standalone_backend(python_fmu_dir, tmp_path):
         assert ours[case].metadata["fmu_kind"] == "standalone" and python[case].metadata["fmu_kind"] == "python"
         assert ours[case].completed and python[case].completed
         assert ours[case].timeseries.equals(python[case].timeseries), case
+        assert ours[case].metrics.equals(python[case].metrics), case  # what the claims are judged on
     assert np.ptp(ours["sim3_fl"].timeseries["dist.tau_dist[1]"]) == 1.0  # the pulse acted
 
 
