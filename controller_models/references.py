@@ -39,9 +39,10 @@ def _quintic(t: float, q0: float, q1: float, t0: float, duration: float, amplitu
     s = ops.fmin(ops.fmax((t - t0) / duration, 0.0), 1.0)
     span = q1 - q0
     position = q0 + span * s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
-    moving = ops.logic_and(s > 0.0, s < 1.0)
-    velocity = ops.if_else(moving, span / duration * 30.0 * s * s * (1.0 - s) ** 2, 0.0)
-    acceleration = ops.if_else(moving, span / duration**2 * 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s), 0.0)
+    # s is clamped to [0, 1], where both polynomials vanish: no branch needed (``+ 0.0`` turns
+    # the -0.0 of a negative span at rest into the 0.0 a branch returned; exact elsewhere)
+    velocity = span / duration * 30.0 * s * s * (1.0 - s) ** 2 + 0.0
+    acceleration = span / duration**2 * 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) + 0.0
     return position, velocity, acceleration
 
 
