@@ -52,9 +52,9 @@ def _sinusoid(t: float, q0: float, q1: float, t0: float, duration: float, amplit
     tau = ops.fmax(t - t0, 0.0)
     angle = omega * tau + phase
     position = q0 + amplitude * ops.sin(angle)
-    started = t >= t0
-    return (position, ops.if_else(started, amplitude * omega * ops.cos(angle), 0.0),
-            ops.if_else(started, -amplitude * omega * omega * ops.sin(angle), 0.0))
+    started = t >= t0  # a bool on floats, a 0/1 expression on symbols: no branch, no call
+    return (position, amplitude * omega * ops.cos(angle) * started,
+            -amplitude * omega * omega * ops.sin(angle) * started)
 
 
 _PROFILE_VALUE = {"step": _step, "quintic": _quintic, "sinusoid": _sinusoid}
