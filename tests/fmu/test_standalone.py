@@ -823,7 +823,7 @@ SSP_Q = [f"plant.q[{i}]" for i in (1, 2, 3)]
 @pytest.fixture(scope="session")
 def standalone_ssps(standalone_dir, python_fmu_dir, tmp_path_factory):
     """case -> (the standalone .ssp, our master on it, our master on the Python FMUs' .ssp)."""
-    from engines import run_robocosim
+    from helpers.engines import run_robocosim
 
     from cosim.study.export import export_scenario_ssp
 
@@ -854,7 +854,7 @@ def test_other_engines_run_the_standalone_ssp(standalone_ssps, case, engine, mon
     """libcosim and ecos run the standalone SSP as our Jacobi to 1e-9 (ecos's command line
     writes six decimals); fmpy's simulate_ssp as our Jacobi started from zero inputs, as for
     the Python FMUs (tests/test_engines.py)."""
-    import engines
+    from helpers import engines
 
     reason = engines.available(engine)
     if reason:
