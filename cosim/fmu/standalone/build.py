@@ -35,6 +35,7 @@ from xml.etree import ElementTree
 
 from cosim.core.catalog import get_model, models
 from cosim.core.errors import BuildError, ConfigurationError
+from cosim.core.text import robocosim_version
 from cosim.fmu import build as export
 from cosim.fmu.standalone import codegen
 
@@ -136,7 +137,7 @@ def standalone_model_description(model_class: type, guid: str, source_files: lis
     (:func:`cosim.fmu.build.model_description`) with this FMU's identifier, generation tool and
     ``<SourceFiles>``."""
     root = ElementTree.fromstring(export.model_description(model_class, guid))
-    root.set("generationTool", f"robocosim {export._version()} (standalone C: CasADi {_casadi_version()}, "
+    root.set("generationTool", f"robocosim {robocosim_version()} (standalone C: CasADi {_casadi_version()}, "
                                f"Zig {zig_version()})")
     co_simulation = root.find("CoSimulation")
     co_simulation.set("modelIdentifier", standalone_identifier(model_class))
@@ -226,7 +227,7 @@ def build_standalone_fmu(name: str, directory: Path | None = None, fmi_version: 
         info = {"model": model_class.name, "class": f"{model_class.__module__}.{model_class.__name__}",
                 "kind": "standalone", "fmi_version": "2.0", "interfaces": ["cs"],
                 "platforms": platforms, "source_digest": standalone_source_digest(),
-                "robocosim": export._version(), "casadi": _casadi_version(), "zig": zig_version()}
+                "robocosim": robocosim_version(), "casadi": _casadi_version(), "zig": zig_version()}
         staging = directory / f".{identifier}.{uuid.uuid4().hex}.tmp"
         export._package(built, staging, standalone_model_description(model_class, guid, main_files), info)
         os.replace(staging, target)
