@@ -33,7 +33,7 @@ from typing import Any
 from revisions import ROOT
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from bench_fmu_boundary import SEED004, _replay_inputs  # noqa: E402
+from bench_fmu_boundary import SEED004, _replay_inputs
 
 
 def _component(name: str, system: Any, path: Path, input_names: list[str]) -> Any:

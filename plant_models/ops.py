@@ -37,9 +37,30 @@ from typing import Any
 
 from plant_models.errors import ParameterError
 
-__all__ = ["cos", "sin", "tan", "exp", "log", "sqrt", "tanh", "atan2", "fabs", "floor", "fmin", "fmax", "sign",
-           "if_else", "logic_and", "logic_or", "logic_not", "select", "require", "tracing",
-           "TRACING", "Choice"]
+__all__ = [
+    "TRACING",
+    "Choice",
+    "atan2",
+    "cos",
+    "exp",
+    "fabs",
+    "floor",
+    "fmax",
+    "fmin",
+    "if_else",
+    "log",
+    "logic_and",
+    "logic_not",
+    "logic_or",
+    "require",
+    "select",
+    "sign",
+    "sin",
+    "sqrt",
+    "tan",
+    "tanh",
+    "tracing",
+]
 
 #: whether a trace is running (read by model code only at set-up, never per step)
 TRACING = False

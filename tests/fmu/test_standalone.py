@@ -27,18 +27,18 @@ import pytest
 pytest.importorskip("casadi")
 pytest.importorskip("ziglang")
 
-from cosim.core.catalog import get_model  # noqa: E402
-from cosim.engine import master  # noqa: E402
-from cosim.fmu import build as export  # noqa: E402
-from cosim.fmu.standalone import build as standalone  # noqa: E402
-from cosim.study.runner import simulate  # noqa: E402
-from cosim.study.scenario import load_scenario  # noqa: E402
-from plant_models.scara import Scara  # noqa: E402
-from controller_models.references import JointReference3  # noqa: E402
+from controller_models.references import JointReference3
+from cosim.core.catalog import get_model
+from cosim.engine import master
+from cosim.fmu import build as export
+from cosim.fmu.standalone import build as standalone
+from cosim.study.runner import simulate
+from cosim.study.scenario import load_scenario
+from plant_models.scara import Scara
 
 SLICE = ("joint_reference_3", "scara_computed_torque", "scara")
 HOSTS = Path(__file__).parent / "hosts"
-FMI2_FUNCTIONS = (
+FMI2_FUNCTIONS = (  # noqa: SIM905 -- the standard's list, as it reads
     "fmi2GetTypesPlatform fmi2GetVersion fmi2SetDebugLogging fmi2Instantiate fmi2FreeInstance "
     "fmi2SetupExperiment fmi2EnterInitializationMode fmi2ExitInitializationMode fmi2Terminate fmi2Reset "
     "fmi2GetReal fmi2GetInteger fmi2GetBoolean fmi2GetString fmi2SetReal fmi2SetInteger fmi2SetBoolean "
@@ -108,7 +108,7 @@ def _unzip(fmu: Path, into: Path) -> Path:
 
 
 def _zig(*arguments: str, cwd: Path | None = None) -> None:
-    done = subprocess.run([sys.executable, "-m", "ziglang", "cc", *arguments], capture_output=True, text=True, cwd=cwd)
+    done = subprocess.run([sys.executable, "-m", "ziglang", "cc", *arguments], check=False, capture_output=True, text=True, cwd=cwd)
     assert done.returncode == 0, done.stderr[-3000:]
 
 
@@ -172,10 +172,14 @@ def test_seed004_sim1_same_numbers_as_the_python_fmus(standalone_run, python_fmu
 
 def _logging_instance(path: Path, tmp_path: Path):
     """An fmpy FMU2Slave whose logger collects the messages."""
-    from fmpy import read_model_description
-    from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
-        fmi2CallbackFreeMemoryTYPE
-    from fmpy import calloc, free
+    from fmpy import calloc, free, read_model_description
+    from fmpy.fmi2 import (
+        FMU2Slave,
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
 
     unzipped = _unzip(path, tmp_path)
     description = read_model_description(str(unzipped))
@@ -246,8 +250,9 @@ def test_trapezoidal_failure_is_the_python_plants_message(standalone_dir, tmp_pa
 
 def test_reference_profiles_are_the_python_references(standalone_dir, tmp_path):
     """Every profile, before, during and after its motion, against JointReference3."""
-    values = dict(profile=["step", "quintic", "sinusoid"], q0=[0.1, 0.2, 0.3], q1=[1.0, 2.0, 3.0],
-                  t0=[0.5, 1.0, 1.5], T=[1.0, 2.0, 0.5], A=[1.0, 0.5, 0.2], omega=[1.0, 2.0, 3.0], phi=[0.1, -1.5, 2.0])
+    values = {"profile": ["step", "quintic", "sinusoid"], "q0": [0.1, 0.2, 0.3], "q1": [1.0, 2.0, 3.0],
+              "t0": [0.5, 1.0, 1.5], "T": [1.0, 2.0, 0.5], "A": [1.0, 0.5, 0.2], "omega": [1.0, 2.0, 3.0],
+              "phi": [0.1, -1.5, 2.0]}
     for rotation in range(3):  # every profile on every joint
         chosen = {k: (v[rotation:] + v[:rotation]) for k, v in values.items()}
         model = JointReference3(**chosen)
@@ -305,7 +310,7 @@ def test_standalone_model_is_its_python_twin(linux_only_dir, tmp_path, name):
     model = model_class(**values)
     model.reset(0.0)
     lazy = LazyEvaluation(model, 0.0)
-    fmu, vr, messages = _logging_instance(standalone.standalone_fmu_path(name, linux_only_dir), tmp_path)
+    fmu, vr, _ = _logging_instance(standalone.standalone_fmu_path(name, linux_only_dir), tmp_path)
     fmu.setupExperiment(startTime=0.0)
     for scalar, param, k in model_class.scalar_parameters():
         value = getattr(model.p, param.name)
@@ -424,7 +429,7 @@ def test_bad_parameters_and_calls_are_errors_with_messages(standalone_dir, linux
 
 
 def _started(path: Path, tmp_path: Path, name: str):
-    fmu, vr, messages = _logging_instance(path, tmp_path / name)
+    fmu, vr, _ = _logging_instance(path, tmp_path / name)
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
@@ -588,7 +593,7 @@ def linux_host_rows(unzipped_slice, seed004_sim1, tmp_path_factory):
     _zig("-target", "x86_64-linux-gnu.2.17", "-O2", "-std=c99", "-I", str(standalone.codegen.RUNTIME_DIR),
          "-o", str(host), str(HOSTS / "fmi2_host.c"), "-ldl")
     plan, columns = _plan(seed004_sim1, work, unzipped_slice, "linux64")
-    done = subprocess.run([str(host), plan], capture_output=True, text=True, env={"PATH": os.environ.get("PATH", "")})
+    done = subprocess.run([str(host), plan], check=False, capture_output=True, text=True, env={"PATH": os.environ.get("PATH", "")})
     assert done.returncode == 0, done.stderr
     return _host_rows(done.stdout), columns
 
@@ -611,7 +616,7 @@ def test_c_host_runs_seed004_sim1_win64_under_wine(linux_host_rows, unzipped_sli
     _zig("-target", "x86_64-windows-gnu", "-O2", "-std=c99", "-I", str(standalone.codegen.RUNTIME_DIR),
          "-o", str(host), str(HOSTS / "fmi2_host.c"), cwd=tmp_path)
     plan, columns = _plan(seed004_sim1, tmp_path, unzipped_slice, "win64", windows=True)
-    done = subprocess.run([wine, str(host), plan], capture_output=True, text=True,
+    done = subprocess.run([wine, str(host), plan], check=False, capture_output=True, text=True,
                           env={**os.environ, "WINEDEBUG": "-all"}, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     rows = _host_rows(done.stdout)
@@ -787,7 +792,7 @@ def _twin_outputs(root: Path, out: Path) -> dict[str, np.ndarray]:
     env = dict(os.environ, PYTHONPATH=str(root))
     env.pop("ROBOCOSIM_FMU_DIR", None)
     done = subprocess.run([sys.executable, "-c", _TWIN_SCRIPT, json.dumps(SINGLE_SOURCE_MODELS), str(out)],
-                          cwd=root, env=env, capture_output=True, text=True)
+                          cwd=root, env=env, check=False, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-3000:]
     result = json.loads(done.stdout.splitlines()[-1])
     assert Path(result.pop("cosim")).resolve().is_relative_to(root.resolve())  # the copy ran, not ours

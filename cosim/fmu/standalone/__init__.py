@@ -17,6 +17,15 @@ from cosim.fmu.standalone.build import (
     standalone_state,
 )
 
-__all__ = ["STANDALONE_MODELS", "DEFAULT_PLATFORMS", "PLATFORMS", "build_standalone_fmu", "build_standalone_fmus",
-           "standalone_fmu_path", "standalone_fmu_state", "standalone_identifier", "ensure_standalone_fmus",
-           "standalone_state"]
+__all__ = [
+    "DEFAULT_PLATFORMS",
+    "PLATFORMS",
+    "STANDALONE_MODELS",
+    "build_standalone_fmu",
+    "build_standalone_fmus",
+    "ensure_standalone_fmus",
+    "standalone_fmu_path",
+    "standalone_fmu_state",
+    "standalone_identifier",
+    "standalone_state",
+]

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import concurrent.futures
 import hashlib
-import json
 import os
 import shutil
 import subprocess
@@ -26,10 +25,10 @@ import sys
 import tempfile
 import uuid
 import zipfile
+from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
-from typing import Any, Iterable
 from xml.dom import minidom
 from xml.etree import ElementTree
 
@@ -39,11 +38,25 @@ from cosim.core.text import robocosim_version
 from cosim.fmu import build as export
 from cosim.fmu.standalone import codegen
 
-__all__ = ["STANDALONE_SUFFIX", "STANDALONE_MODELS", "standalone_state", "Platform", "PLATFORMS", "DEFAULT_PLATFORMS", "standalone_identifier",
-           "standalone_fmu_path", "standalone_model_description", "compile_binary",
-           "build_standalone_fmu", "build_standalone_fmus", "standalone_source_digest",
-           "standalone_fmu_state", "ensure_standalone_fmus", "host_platform",
-           "zig_version"]
+__all__ = [
+    "DEFAULT_PLATFORMS",
+    "PLATFORMS",
+    "STANDALONE_MODELS",
+    "STANDALONE_SUFFIX",
+    "Platform",
+    "build_standalone_fmu",
+    "build_standalone_fmus",
+    "compile_binary",
+    "ensure_standalone_fmus",
+    "host_platform",
+    "standalone_fmu_path",
+    "standalone_fmu_state",
+    "standalone_identifier",
+    "standalone_model_description",
+    "standalone_source_digest",
+    "standalone_state",
+    "zig_version",
+]
 
 STANDALONE_SUFFIX = "_c"
 
@@ -169,7 +182,7 @@ def compile_binary(sources: Path, main_file: str, platform: str, output: Path) -
             command.append("-lm")
         elif target.suffix == ".dylib":  # not the temporary path as the library's own name
             command.append(f"-Wl,-install_name,@rpath/{output.name}")
-        done = subprocess.run(command, capture_output=True, text=True)
+        done = subprocess.run(command, check=False, capture_output=True, text=True)
         if done.returncode != 0:
             raise BuildError(f"compiling {main_file} for {platform} ({target.zig_target}) failed:\n"
                              f"{done.stderr.strip()[-4000:]}")

@@ -99,9 +99,9 @@ def trace_model(model_class: type) -> TracedModel:
     choice_slots: dict[str, int] = {}
     declared = {p.name: p for p in model_class.parameters}
     for spec in specs:
-        if spec.role == "parameter" and spec.type == "String" and declared[spec.owner].choices:
-            if not (is_plant and spec.owner in RUNTIME_STRING_PARAMETERS):
-                choice_slots[spec.name] = len(real_parameters) + len(choice_slots)
+        if (spec.role == "parameter" and spec.type == "String" and declared[spec.owner].choices
+                and not (is_plant and spec.owner in RUNTIME_STRING_PARAMETERS)):
+            choice_slots[spec.name] = len(real_parameters) + len(choice_slots)
     P = casadi.SX.sym("P", len(real_parameters) + len(choice_slots))
     t = casadi.SX.sym("t")
     h = casadi.SX.sym("h")
