@@ -923,3 +923,19 @@ def test_build_of_a_model_that_does_not_generate_is_one_line_naming_it(tmp_path,
     assert "square_pulse_6_c.fmu  ok" in captured.out
     errors = captured.err.strip().splitlines()
     assert errors[0].startswith("robocosim: band_limited_noise_6: ") and "1 of 2 model(s)" in errors[1], errors
+
+
+def test_sweep_with_the_standalone_backend_gives_the_python_fmus_table(tmp_path):
+    """``sweep(..., backend="standalone")`` (the CLI's ``sweep --backend standalone``): a grid
+    over a plant parameter, in this process, gives the Python FMUs' table value for value."""
+    from cosim.study.sweep import sweep
+
+    options = {"cases": ["run"], "grid": ["plant.fv=0,0.5"], "stop_time": 0.3, "workers": 0}
+    python = sweep("scara_pid_step", backend="fmu", fmu_dir=tmp_path / "python", **options)
+    ours = sweep("scara_pid_step", backend="standalone", fmu_dir=tmp_path / "c", **options)
+    assert len(ours) == len(python) == 2 and (ours["status"] == "completed").all()
+    numeric = [c for c in python.columns if python[c].dtype.kind == "f" and c != "wall_time_s"]
+    assert numeric
+    pd_testing = pytest.importorskip("pandas").testing
+    pd_testing.assert_frame_equal(ours[numeric], python[numeric])
+    assert standalone.standalone_fmu_state(standalone.standalone_fmu_path("scara_pid", tmp_path / "c")) == "built"
