@@ -917,6 +917,12 @@ def test_build_of_a_model_that_does_not_generate_is_one_line_naming_it(tmp_path,
     assert cli.main(["build", "--standalone", "--platform", "linux64", "--out", str(tmp_path), "revolute"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("robocosim: ") and "revolute" in err[0], err
+    # the basic FLC's inference runs in numpy on floats only: its trace gives a constant NaN,
+    # which is refused rather than packaged as an FMU that outputs NaN
+    assert cli.main(["build", "--standalone", "--platform", "linux64", "--out", str(tmp_path), "revolute_flc"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "revolute_flc: output[0] traced to the constant nan" in err[0], err
+    assert not (tmp_path / "robocosim_revolute_flc_c.fmu").exists()
     assert cli.main(["build", "--standalone", "--platform", "linux64", "--out", str(tmp_path),
                      "square_pulse_6", "band_limited_noise_6"]) == 1
     captured = capsys.readouterr()

@@ -70,11 +70,20 @@ def _as_sx(value: Any, what: str) -> Any:
     if isinstance(value, casadi.SX):
         if value.numel() != 1:
             raise BuildError(f"{what} is not a scalar ({value.shape})")
+        if value.is_constant() and not math.isfinite(float(value)):
+            raise BuildError(f"{what} traced to the constant {float(value)}: the model computes it outside "
+                             "plant_models.ops (a float-only routine fell back on the symbols); "
+                             "see docs/architecture.md, 'Standalone FMUs'")
         return value
     try:
-        return casadi.SX(float(value))
+        number = float(value)
     except (TypeError, ValueError):
         raise BuildError(f"{what} is {value!r}, not a number or a traced expression") from None
+    if not math.isfinite(number):  # a float-only routine gave up on the symbols: never a silent NaN FMU
+        raise BuildError(f"{what} traced to the constant {number}: the model computes it outside plant_models.ops "
+                         "(a float-only routine fell back on the symbols); see docs/architecture.md, "
+                         "'Standalone FMUs'")
+    return casadi.SX(number)
 
 
 def trace_model(model_class: type) -> TracedModel:
