@@ -19,6 +19,7 @@ import subprocess
 import sys
 import zipfile
 from pathlib import Path
+from typing import Any
 from xml.etree import ElementTree
 
 import numpy as np
@@ -784,19 +785,26 @@ for name, start in plan.items():
         run = fmpy.simulate_fmu(str(path), stop_time=0.3, step_size=1e-3, output_interval=1e-3,
                                 start_values=start, input=signals, output=outputs)
         result[f"{name}/{kind}"] = np.column_stack([run[n] for n in outputs]).tolist()
+if len(sys.argv) > 3:  # FMUs built before the edit: stale now, and rebuilt where a run needs them
+    from cosim.fmu.standalone import ensure_standalone_fmus, standalone_fmu_state
+    older = Path(sys.argv[3])
+    result["states"] = {n: standalone_fmu_state(standalone_fmu_path(n, older)) for n in plan}
+    ensure_standalone_fmus(list(plan), older)
+    result["rebuilt"] = {n: standalone_fmu_state(standalone_fmu_path(n, older)) for n in plan}
 print(json.dumps(result))
 """
 
 
-def _twin_outputs(root: Path, out: Path) -> dict[str, np.ndarray]:
+def _twin_outputs(root: Path, out: Path, older: Path | None = None) -> dict[str, Any]:
     env = dict(os.environ, PYTHONPATH=str(root))
     env.pop("ROBOCOSIM_FMU_DIR", None)
-    done = subprocess.run([sys.executable, "-c", _TWIN_SCRIPT, json.dumps(SINGLE_SOURCE_MODELS), str(out)],
+    done = subprocess.run([sys.executable, "-c", _TWIN_SCRIPT, json.dumps(SINGLE_SOURCE_MODELS), str(out)]
+                          + ([str(older)] if older else []),
                           cwd=root, env=env, check=False, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-3000:]
     result = json.loads(done.stdout.splitlines()[-1])
     assert Path(result.pop("cosim")).resolve().is_relative_to(root.resolve())  # the copy ran, not ours
-    return {key: np.array(value) for key, value in result.items()}
+    return {key: value if key in ("states", "rebuilt") else np.array(value) for key, value in result.items()}
 
 
 def test_one_constant_edited_in_the_python_code_changes_both_fmus_alike(package_copy, tmp_path):
@@ -810,7 +818,10 @@ def test_one_constant_edited_in_the_python_code_changes_both_fmus_alike(package_
         text = path.read_text()
         assert text.count(old) == 1, (family, old)
         path.write_text(text.replace(old, new))
-    after = _twin_outputs(package_copy, tmp_path / "after")
+    after = _twin_outputs(package_copy, tmp_path / "after", older=tmp_path / "before")
+    # the digest check: what was built from the unedited code is stale, and a run rebuilds it
+    assert set(after.pop("states").values()) == {"stale"}
+    assert set(after.pop("rebuilt").values()) == {"built"}
     for name in SINGLE_SOURCE_MODELS:
         python_before, python_after = before[f"{name}/python"], after[f"{name}/python"]
         assert np.ptp(python_before, axis=0).max() > 0, name  # the outputs move
