@@ -41,6 +41,7 @@ __all__ = [
     "TRACING",
     "Choice",
     "atan2",
+    "clip",
     "cos",
     "exp",
     "fabs",
@@ -91,6 +92,12 @@ def if_else(condition: Any, if_true: Any, if_false: Any) -> Any:
     return if_true if condition else if_false
 
 
+def clip(x: Any, limit: Any) -> Any:
+    """``x`` limited to ``[-limit, limit]``; a NaN passes through (unlike C's ``fmin``/``fmax``,
+    which would clip it)."""
+    return limit if x > limit else -limit if x < -limit else x
+
+
 def logic_and(a: Any, b: Any) -> Any:
     """``a and b`` of two conditions."""
     return a and b
@@ -127,7 +134,7 @@ def require(condition: Any, message: str, *values: Any) -> None:
 
 _FLOAT_NAMES = {name: globals()[name] for name in
                 ("cos", "sin", "tan", "exp", "log", "sqrt", "tanh", "atan2", "fabs", "floor", "fmin", "fmax",
-                 "sign", "if_else", "logic_and", "logic_or", "logic_not", "select", "require")}
+                 "sign", "if_else", "clip", "logic_and", "logic_or", "logic_not", "select", "require")}
 
 # -- the traced path ----------------------------------------------------------------------------
 
@@ -214,11 +221,14 @@ def tracing() -> Iterator[Trace]:
         elif not condition:
             raise ParameterError(message.format(*values))
 
+    def symbolic_clip(x: Any, limit: Any) -> Any:
+        return casadi.if_else(x > limit, limit, casadi.if_else(x < -limit, -limit, x))
+
     symbolic = {
         "cos": casadi.cos, "sin": casadi.sin, "tan": casadi.tan, "exp": casadi.exp, "log": casadi.log,
         "sqrt": casadi.sqrt, "tanh": casadi.tanh, "atan2": casadi.atan2, "fabs": casadi.fabs,
         "floor": casadi.floor,
-        "fmin": casadi.fmin, "fmax": casadi.fmax, "sign": casadi.sign, "if_else": symbolic_if_else,
+        "fmin": casadi.fmin, "fmax": casadi.fmax, "sign": casadi.sign, "if_else": symbolic_if_else, "clip": symbolic_clip,
         "logic_and": casadi.logic_and, "logic_or": casadi.logic_or, "logic_not": casadi.logic_not,
         "select": symbolic_select, "require": symbolic_require,
     }

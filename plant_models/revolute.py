@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from plant_models import ops
 from plant_models.base import INTEGRATION_PARAMETERS, Parameter, ParameterError, Plant, Port
 
 __all__ = [
@@ -64,7 +65,7 @@ TORQUE3 = ("N.m", "N.m", "N.m")
 def _integration_parameters(default: str) -> tuple[Parameter, ...]:
     integrator, substeps = INTEGRATION_PARAMETERS
     return (Parameter(integrator.name, default, integrator.unit, integrator.description,
-                      group=integrator.group), substeps)
+                      group=integrator.group, choices=integrator.choices), substeps)
 
 
 def tip_position(theta1: Any, theta2: Any, theta3: Any, l1: float, l2: float, *,
@@ -191,13 +192,13 @@ class RevoluteArm(Plant):
     def setup(self) -> None:
         super().setup()
         p = self.p
-        self._l1, self._l2 = float(p.l1), float(p.l2)
+        self._l1, self._l2 = p.l1, p.l2
         self._m12_l1sq = (p.m1 + p.m2) * p.l1**2
         self._m2_l2sq = p.m2 * p.l2**2
         self._m2_l1l2 = p.m2 * p.l1 * p.l2
         self._g2 = (p.m1 + p.m2) * p.g * p.l1
         self._g3 = p.m2 * p.g * p.l2
-        self._fv = np.array(p.fv, dtype=float)
+        self._fv = np.array(p.fv, dtype=object if ops.TRACING else float)
         self._fv_terms = self._fv.tolist()
         self._tau_max = getattr(p, "tau_max", math.inf)  # the DC-motor arm limits voltages instead
         self._tau_dist = self.input["tau_dist"]
@@ -224,14 +225,14 @@ class RevoluteArm(Plant):
         G = dP/dq.
         """
         p = self.p
-        c2, s2, c3, s3 = math.cos(q[1]), math.sin(q[1]), math.cos(q[2]), math.sin(q[2])
+        c2, s2, c3, s3 = ops.cos(q[1]), ops.sin(q[1]), ops.cos(q[2]), ops.sin(q[2])
         r1 = self._l1 * c2
         reach = r1 + self._l2 * c3
         d11 = p.J + p.m1 * r1 * r1 + p.m2 * reach * reach
-        d23 = self._m2_l1l2 * math.cos(q[1] - q[2])
+        d23 = self._m2_l1l2 * ops.cos(q[1] - q[2])
         a2 = -2.0 * self._l1 * s2 * (p.m1 * self._l1 * c2 + p.m2 * reach)
         a3 = -2.0 * p.m2 * reach * self._l2 * s3
-        b = self._m2_l1l2 * math.sin(q[1] - q[2])
+        b = self._m2_l1l2 * ops.sin(q[1] - q[2])
         return d11, self._m12_l1sq, d23, self._m2_l2sq, a2, a3, b, self._g2 * c2, self._g3 * c3
 
     def inertia_terms(self, q: Sequence[float]) -> tuple[float, float, float, float]:
@@ -322,9 +323,8 @@ class RevoluteArm(Plant):
         the disturbance ``tau_dist``."""
         limit = self._tau_max
         tau1, tau2, tau3, dist1, dist2, dist3 = self.u.tolist()  # inputs: tau, then tau_dist
-        return [(limit if tau1 > limit else -limit if tau1 < -limit else tau1) + dist1,
-                (limit if tau2 > limit else -limit if tau2 < -limit else tau2) + dist2,
-                (limit if tau3 > limit else -limit if tau3 < -limit else tau3) + dist3]
+        clip = ops.clip
+        return [clip(tau1, limit) + dist1, clip(tau2, limit) + dist2, clip(tau3, limit) + dist3]
 
     def derivatives(self, t: float, x: Sequence[float]) -> list[float]:
         q1, q2, q3, w1, w2, w3 = x
@@ -338,7 +338,7 @@ class RevoluteArm(Plant):
     def advance(self, t: float, dt: float) -> None:
         limit = self._tau_max
         tau1, tau2, tau3 = self.u.tolist()[:3]  # the commands, read as applied_torque reads them
-        self.saturation[:] = [abs(tau1) > limit, abs(tau2) > limit, abs(tau3) > limit]
+        self.saturation[:] = [ops.fabs(tau1) > limit, ops.fabs(tau2) > limit, ops.fabs(tau3) > limit]
         super().advance(t, dt)
 
 

@@ -297,6 +297,9 @@ TWIN_PARAMETERS = {  # a motion on every output (the defaults are at rest)
                        "offset": [0.1, 0.0, -1.0]},
     "square_pulse_3r": {"period": [0.002, 0.03, 0.007], "amplitude": [2.0, -1.0, 0.5]},
     "square_pulse_6": {"period": [0.025] * 6, "delay": [0.0, 0.005, 0.01, 0.015, 0.02, 0.1]},
+    # a plant with discrete state beside x (the saturation flags, set in advance): both integrators
+    "revolute": {"tau_max": 0.5, "q0": [0.1, 0.4, -0.3], "fv": [1.0, 2.0, 0.5]},
+    "revolute_rk4": {"tau_max": 0.8, "integrator": "rk4", "substeps": 2},
 }
 
 
@@ -306,8 +309,9 @@ def test_standalone_model_is_its_python_twin(linux_only_dir, tmp_path, name):
     cosim.adapter.lazy.LazyEvaluation (what the Python FMU runs)."""
     from cosim.adapter.lazy import LazyEvaluation
 
-    model_class = get_model(name)
     values = TWIN_PARAMETERS[name]
+    name = name.removesuffix("_rk4")
+    model_class = get_model(name)
     model = model_class(**values)
     model.reset(0.0)
     lazy = LazyEvaluation(model, 0.0)
@@ -360,7 +364,10 @@ def test_nonfinite_input_gives_what_the_python_model_gives(request, tmp_path, na
     model = model_class()
     model.reset(0.0)
     lazy = LazyEvaluation(model, 0.0)
-    fmu, vr = _started(standalone.standalone_fmu_path(name, directory), tmp_path, "bad")
+    fmu, vr, messages = _logging_instance(standalone.standalone_fmu_path(name, directory), tmp_path / "bad")
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
     inputs = [vr[n] for port in model_class.inputs for n in port.scalar_names()]
     outputs = [vr[n] for port in model_class.outputs for n in port.scalar_names()]
     rng = np.random.default_rng(11)
@@ -375,9 +382,16 @@ def test_nonfinite_input_gives_what_the_python_model_gives(request, tmp_path, na
             fmu.setReal(inputs, u.tolist())
             np.testing.assert_allclose(fmu.getReal(outputs), lazy.outputs(), rtol=1e-13, atol=1e-13,
                                        equal_nan=True, err_msg=f"step {k}")
-            lazy.step(k * h, h)
+            try:
+                lazy.step(k * h, h)
+            except ValueError as error:  # the Python FMU's doStep returns fmi2Error with this message
+                from fmpy.fmi1 import FMICallException
+
+                with pytest.raises(FMICallException):
+                    fmu.doStep(k * h, h)
+                assert (3, str(error)) in messages, (str(error), messages)
+                break
             fmu.doStep(k * h, h)
-    fmu.terminate()
     fmu.freeInstance()
 
 
@@ -904,7 +918,7 @@ def test_list_and_info_show_the_standalone_fmus(standalone_dir, tmp_path, capsys
     lines = {line.split()[0]: line.split() for line in capsys.readouterr().out.splitlines() if line.startswith("  ")}
     assert lines["scara"][3] == "c:built" and lines["scara"][2] == "-"  # no Python FMU there
     assert lines["scara_pid"][3] == "c:-"  # generates, not built there
-    assert lines["revolute"][3] == "c:n/a"  # does not generate yet
+    assert lines["revolute_dc"][3] == "c:n/a"  # does not generate yet
     copy = tmp_path / "copy"
     copy.mkdir()
     original = standalone.standalone_fmu_path("scara", standalone_dir)
@@ -918,16 +932,16 @@ def test_list_and_info_show_the_standalone_fmus(standalone_dir, tmp_path, capsys
     monkeypatch.setenv("ROBOCOSIM_FMU_DIR", str(standalone_dir))
     assert cli.main(["info", "scara"]) == 0
     assert "standalone C: robocosim_scara_c.fmu, FMI 2.0 co-simulation (built in" in capsys.readouterr().out
-    assert cli.main(["info", "revolute"]) == 0
+    assert cli.main(["info", "revolute_dc"]) == 0
     assert "standalone C: not generated yet" in capsys.readouterr().out
 
 
 def test_build_of_a_model_that_does_not_generate_is_one_line_naming_it(tmp_path, capsys):
     from cosim import cli
 
-    assert cli.main(["build", "--standalone", "--platform", "linux64", "--out", str(tmp_path), "revolute"]) == 2
+    assert cli.main(["build", "--standalone", "--platform", "linux64", "--out", str(tmp_path), "revolute_dc"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("robocosim: ") and "revolute" in err[0], err
+    assert len(err) == 1 and err[0].startswith("robocosim: ") and "revolute_dc: its code does not trace" in err[0], err
     # the basic FLC's inference runs in numpy on floats only: its trace gives a constant NaN,
     # which is refused rather than packaged as an FMU that outputs NaN
     assert cli.main(["build", "--standalone", "--platform", "linux64", "--out", str(tmp_path), "revolute_flc"]) == 2

@@ -21,6 +21,7 @@ What is generated is one C translation unit per model, ``<identifier>.c``: the C
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import re
@@ -58,6 +59,7 @@ class TracedModel:
     check_messages: list[tuple[str, list[int]]]  # C format, indices in P of the values it prints
     choice_slots: dict[str, int]  # string parameter scalar name -> index in P
     n_states: int
+    n_discrete: int = 0  # a plant's discrete state after its continuous one (x = [x_c, d])
 
     @property
     def n_symbolic(self) -> int:
@@ -116,22 +118,24 @@ def trace_model(model_class: type) -> TracedModel:
     h = casadi.SX.sym("h")
     u = casadi.SX.sym("u", n_inputs)
     specimen = model_class()
-    if is_plant:
-        n_states = len(specimen.initial_state())
-        layout: list[tuple[str, tuple[int, ...] | None]] = []
-    else:  # a controller's or source's discrete state: its state_attributes, flattened
-        layout = [(attr, np.shape(value) if isinstance(value, np.ndarray) else None)
-                  for attr, value in ((a, getattr(specimen, a)) for a in model_class.state_attributes)]
+    # a controller's or source's discrete state: its state_attributes, flattened; a plant's
+    # attributes beside x (the revolute arm's saturation flags) follow its continuous state
+    layout: list[tuple[str, tuple[int, ...] | None]] = [
+        (attr, np.shape(value) if isinstance(value, np.ndarray) else None)
+        for attr, value in ((a, getattr(specimen, a)) for a in model_class.state_attributes if a != "x")]
+    n_continuous = len(specimen.initial_state()) if is_plant else 0
+    if layout:
         for attr, shape in layout:
             value = getattr(specimen, attr)
             if not isinstance(value, (np.ndarray, float, int)) or isinstance(value, bool):
                 raise BuildError(f"{name}: state attribute {attr} is a {type(value).__name__}, "
                                  "not a number or an array of numbers")
-        n_states = sum(int(np.prod(shape)) if shape is not None else 1 for _, shape in layout)
+    n_discrete = sum(int(np.prod(shape)) if shape is not None else 1 for _, shape in layout)
+    n_states = n_continuous + n_discrete
     x = casadi.SX.sym("x", n_states)
 
     def set_discrete_state(model: Any) -> None:
-        offset = 0
+        offset = n_continuous
         for attr, shape in layout:
             size = int(np.prod(shape)) if shape is not None else 1
             elements = [x[offset + k] for k in range(size)]
@@ -173,10 +177,16 @@ def trace_model(model_class: type) -> TracedModel:
             for i in range(n_inputs):
                 model.u[i] = u[i]
             if is_plant:
-                model.x = np.empty(n_states, dtype=object)
-                model.x[:] = [x[i] for i in range(n_states)]
+                continuous = [x[i] for i in range(n_continuous)]
                 x0 = list(model.initial_state())
-                dx = list(model.derivatives(t, [x[i] for i in range(n_states)]))
+                if layout:  # the plant's own reset of its discrete state (Plant.reset's x: above)
+                    with _without_integration():
+                        model.reset(t)
+                    x0 += discrete_state(model)
+                model.x = np.empty(n_continuous, dtype=object)
+                model.x[:] = continuous
+                set_discrete_state(model)
+                dx = list(model.derivatives(t, continuous)) + [0.0] * n_discrete
             elif layout:
                 model.reset(t)
                 x0 = discrete_state(model)
@@ -184,8 +194,13 @@ def trace_model(model_class: type) -> TracedModel:
             model.evaluate(t)
             y = list(model.y)
             if layout:  # advance after evaluate, as LazyEvaluation.step calls them
-                model.advance(t, h)
-                x_next = discrete_state(model)
+                if is_plant:  # what the plant's advance does before it integrates (the C integrates)
+                    with _without_integration():
+                        model.advance(t, h)
+                    x_next = continuous + discrete_state(model)
+                else:
+                    model.advance(t, h)
+                    x_next = discrete_state(model)
     except BuildError:
         raise
     except Exception as error:  # what does not trace: say where
@@ -207,6 +222,8 @@ def trace_model(model_class: type) -> TracedModel:
             raise BuildError(f"{name}: {len(dx)} derivatives and {len(x0)} initial states for {n_states} states")
         functions["derivative"] = function("derivative", dx)
         functions["initial_state"] = function("initial_state", x0)
+        if layout:
+            functions["advance"] = function("advance", x_next)
     elif layout:
         if len(x0) != n_states or len(x_next) != n_states:
             raise BuildError(f"{name}: its state attributes changed size in reset or advance")
@@ -215,7 +232,21 @@ def trace_model(model_class: type) -> TracedModel:
     if trace.checks:
         functions["checks"] = function("checks", [casadi.if_else(c, 1.0, 0.0) for c, _, _ in trace.checks])
     messages = [_c_message(name, message, values, P) for _, message, values in trace.checks]
-    return TracedModel(model_class, specs, functions, messages, choice_slots, n_states)
+    return TracedModel(model_class, specs, functions, messages, choice_slots, n_states,
+                       n_discrete if is_plant else 0)
+
+
+@contextlib.contextmanager
+def _without_integration() -> Any:
+    """``Plant.reset`` and ``Plant.advance`` as no-ops: a plant's own ``reset``/``advance``
+    then does only what it adds to them (its discrete state); the C runtime integrates."""
+    reset, advance = Plant.reset, Plant.advance
+    Plant.reset = lambda self, t0: None  # type: ignore[method-assign]
+    Plant.advance = lambda self, t, dt: None  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        Plant.reset, Plant.advance = reset, advance
 
 
 MAX_MESSAGE_VALUES = 4
@@ -382,7 +413,8 @@ def write_sources(traced: TracedModel, identifier: str, guid: str, directory: Pa
         f"    {_function_entry(prefix, traced, 'initial_state')},",
         f"    {_function_entry(prefix, traced, 'checks')},",
         f"    {len(traced.check_messages)}, rc_check_messages, rc_check_values,",
-        f"    {_function_entry(prefix, traced, 'advance')}",
+        f"    {_function_entry(prefix, traced, 'advance')},",
+        f"    {traced.n_discrete},",
         "};",
         "",
         '#include "robocosim_fmi2.c"',

@@ -262,6 +262,10 @@ static int rc_advance(rc_instance* c, double t, double dt) {
         for (i = 0; i < n; i++) c->x[i] = c->integrator_work[i];
         return 1;
     }
+    if (m->advance.eval != NULL) {  /* what the plant's advance sets before it integrates */
+        rc_call_step(c, &m->advance, t, c->x, dt, c->integrator_work);
+        for (i = 0; i < n; i++) c->x[i] = c->integrator_work[i];
+    }
     for (k = 0; k < c->substeps; k++) {
         double tk = t + k * h;
         if (c->integrator == RC_RK4) {
@@ -273,9 +277,9 @@ static int rc_advance(rc_instance* c, double t, double dt) {
             return 0;
         }
     }
-    for (i = 0; i < n; i++) sum += c->x[i];
+    for (i = 0; i < n - m->n_discrete; i++) sum += c->x[i];  /* Plant.advance: x only */
     if (!isfinite(sum)) {
-        for (i = 0; i < n; i++) c->x[i] = NAN;
+        for (i = 0; i < n - m->n_discrete; i++) c->x[i] = NAN;
     }
     return 1;
 }

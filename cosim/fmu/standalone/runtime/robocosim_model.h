@@ -85,7 +85,9 @@ typedef struct {
     int n_checks;
     const char* const* check_messages;  /* printf formats of the messages ... */
     const int* check_values;            /* ... and, 4 per check, the indices in P they print (-1: none) */
-    rc_function advance;       /* (t, x, u, P, h) -> x(t + h) (controllers with state) */
+    rc_function advance;       /* (t, x, u, P, h) -> x(t + h) (controllers with state); a plant's
+                                  discrete state at the start of the step (before it integrates) */
+    int n_discrete;            /* a plant's discrete states: the last n_discrete of x (derivative 0) */
 } rc_model;
 
 #endif
