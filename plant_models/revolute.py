@@ -403,7 +403,8 @@ class RevoluteArmDC(RevoluteArm):
     def applied_voltage(self) -> list[float]:
         """Motor voltages: the command ``v`` limited to +-Vmax."""
         limit = self.p.Vmax
-        return [limit if v > limit else -limit if v < -limit else v for v in self._v.tolist()]
+        clip = ops.clip
+        return [clip(v, limit) for v in self._v.tolist()]
 
     def applied_torque(self) -> list[float]:
         """Not an input here: the motors' torque ``n Kt i`` depends on the currents, which are
@@ -427,10 +428,11 @@ class RevoluteArmDC(RevoluteArm):
         self.output["q"][:] = x[:3]
         self.output["qd"][:] = x[3:6]
         self.output["i"][:] = x[6:9]
-        self.output["tau_m"][:] = self._torque_per_ampere * x[6:9]
+        n_kt = self._torque_per_ampere
+        self.output["tau_m"][:] = [n_kt * i for i in x[6:9].tolist()]  # element by element: also on symbols
         self.output["saturated"][:] = self.saturation
 
     def advance(self, t: float, dt: float) -> None:
         limit = self.p.Vmax
-        self.saturation[:] = [abs(v) > limit for v in self._v.tolist()]
+        self.saturation[:] = [ops.fabs(v) > limit for v in self._v.tolist()]
         Plant.advance(self, t, dt)

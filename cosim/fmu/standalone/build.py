@@ -64,7 +64,7 @@ STANDALONE_SUFFIX = "_c"
 #: others fail to build with one line naming the model and what does not trace
 STANDALONE_MODELS = ("scara", "joint_reference_3", "scara_computed_torque", "joint_reference_3r",
                      "joint_reference_6", "mass_spring_damper_1", "mass_spring_damper_3", "scara_pid",
-                     "square_pulse_3", "square_pulse_3r", "square_pulse_6", "revolute")
+                     "square_pulse_3", "square_pulse_3r", "square_pulse_6", "revolute", "revolute_dc")
 
 
 @dataclass(frozen=True)
