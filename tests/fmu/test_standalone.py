@@ -765,6 +765,8 @@ SINGLE_SOURCE_EDITS = {
                         "kd * (vr - v) + 0.5 * kp * (r - x)"),
     "PID": ("controller_models/pid.py", "command = kp * e + kd * (vr - v) + ki * integral",
             "command = kp * e + 0.5 * kd * (vr - v) + ki * integral"),
+    "revolute arm": ("plant_models/revolute.py", "a3 = -2.0 * p.m2 * reach * self._l2 * s3",
+                     "a3 = -2.5 * p.m2 * reach * self._l2 * s3"),
 }
 
 #: the models the edits reach, with start values that make every output move
@@ -775,6 +777,7 @@ SINGLE_SOURCE_MODELS = {
     "square_pulse_3": {"period[1]": 0.05, "period[2]": 0.1, "period[3]": 0.02},
     "scara_computed_torque": {},
     "scara_pid": {"Ki[1]": 10.0},
+    "revolute": {"qd0[1]": 2.0, "q0[3]": 0.5},
 }
 
 _TWIN_SCRIPT = r"""
@@ -830,7 +833,8 @@ def _twin_outputs(root: Path, out: Path, older: Path | None = None) -> dict[str,
 
 
 def test_one_constant_edited_in_the_python_code_changes_both_fmus_alike(package_copy, tmp_path):
-    """For each family that generates, one constant of its Python code edited in a copy of
+    """For each family that generates (SCARA, references, disturbances, computed torque, PID,
+    revolute arm), one constant of its Python code edited in a copy of
     the tree: after ``build``, the Python FMU's outputs change, and the standalone FMU's
     outputs are still the Python FMU's (to 1e-12), before and after: the C is generated from
     the edited code, not typed again."""
