@@ -30,8 +30,14 @@ integrator step if the FMU needs it. Events: a step event (from
 ``fmi3UpdateDiscreteStates``, the interval is split there) is handled in Event Mode
 (``fmi3EnterEventMode``, ``fmi3UpdateDiscreteStates`` until converged, states and
 nominals re-read if the FMU says they changed, CVODE restarted); discrete inputs are set in
-Event Mode. State events (event indicators) and clocks are refused: the master does not
-locate zero crossings.
+Event Mode. State events: the event indicators are read after every integrator step; a
+domain change (``z > 0`` <-> ``z <= 0``) is located inside the step -- by RK4 re-integrated
+from the step's start (:func:`cosim.engine.events.locate_crossing`, to 1e-12 s), by CVODE's
+own root finding -- the step is cut at the first point past the crossing, the event handled
+there as above, the indicators re-read as the new reference, and the integration resumed
+(a chain of events that does not settle is an error: :class:`cosim.engine.events.EventStorm`).
+The FMI 2.0 model-exchange component (:mod:`cosim.engine.fmi2_me`) is a subclass that
+replaces only the FMI calls. Clocks are refused.
 
 The per-step calls skip what the FMU already has: with RK4 the first stage's state and
 time are the previous step's end, and the second and third stages share a time, so an RK4
@@ -50,7 +56,8 @@ import numpy as np
 from cosim.adapter.layout import VariableSpec
 from cosim.core.errors import ConfigurationError, SimulationError
 from cosim.engine.components import STATUS_LABELS, BufferedOutputs, Component, FmuCache
-from cosim.engine.fmu_info import check_interface, check_model_exchange, interfaces_of, read_fmu
+from cosim.engine.events import EventStorm, crossed, locate_crossing
+from cosim.engine.fmu_info import array_shape, check_interface, check_model_exchange, interfaces_of, read_fmu
 from cosim.engine.settings import SolverSettings
 from plant_models.integrators import rk4_step
 
@@ -140,10 +147,17 @@ class _Fmi3Component(BufferedOutputs):
                    "Int64": self._fmu.setInt64, "UInt64": self._fmu.setUInt64, "Enumeration": self._fmu.setInt64,
                    "Boolean": self._fmu.setBoolean, "String": self._fmu.setString}
         grouped: dict[str, tuple[list[int], list[Any]]] = {}
+        arrays: dict[str, list[Any]] = {}  # an array parameter is set whole: its start values, then the given ones
         for name, value in self.parameters.items():
+            spec = self.variables[name]
+            if name not in types:  # an element of an FMI 3.0 array
+                elements = arrays.setdefault(spec.owner, [s.start for s in self.variables.values()
+                                                          if s.owner == spec.owner])
+                elements[spec.index] = value
+                continue
             kind = types[name]
             refs, values = grouped.setdefault(kind, ([], []))
-            refs.append(self.variables[name].value_reference)
+            refs.append(spec.value_reference)
             if kind.startswith("Float"):
                 value = float(value)
             elif kind == "Boolean":
@@ -157,6 +171,13 @@ class _Fmi3Component(BufferedOutputs):
             if kind not in setters:
                 raise ConfigurationError(f"{self.name}: cannot set {kind} parameters")
             self._guard(f"setting {kind} parameters", setters[kind], refs, values)
+        for owner, elements in arrays.items():
+            kind = types[owner]
+            if kind not in setters:
+                raise ConfigurationError(f"{self.name}: cannot set {kind} parameters")
+            convert = float if kind.startswith("Float") else bool if kind == "Boolean" else int
+            reference = next(s.value_reference for s in self.variables.values() if s.owner == owner)
+            self._guard(f"setting array {owner}", setters[kind], [reference], [convert(v) for v in elements])
 
     def _prepare_transfer(self) -> None:
         from fmpy.fmi3 import fmi3Float64, fmi3ValueReference
@@ -164,16 +185,34 @@ class _Fmi3Component(BufferedOutputs):
         dll = self._fmu.dll
         self._set_float64, self._get_float64 = dll.fmi3SetFloat64, dll.fmi3GetFloat64
         self._instance = self._fmu.component
-        n_in, n_out = len(self.input_names), len(self.output_names)
-        self._in_vr = (fmi3ValueReference * n_in)(*[self.variables[n].value_reference for n in self.input_names])
-        self._out_vr = (fmi3ValueReference * n_out)(*[self.variables[n].value_reference for n in self.output_names])
+        self._split_transfers()
+        real_in, real_out = self._typed_in.float_names, self._typed_out.float_names  # Real outputs come first
+        n_in, n_out = len(real_in), len(self.output_names)
+        self._in_vr = (fmi3ValueReference * n_in)(*[self.variables[n].value_reference for n in real_in])
+        self._out_vr = (fmi3ValueReference * len(real_out))(*[self.variables[n].value_reference for n in real_out])
         self._in_buf = (fmi3Float64 * n_in)()
         self._out_buf = (fmi3Float64 * n_out)()
         self._in_view = np.ctypeslib.as_array(self._in_buf) if n_in else np.zeros(0)
         self._out_view = np.ctypeslib.as_array(self._out_buf) if n_out else np.zeros(0)
-        self._n_in, self._n_out = n_in, n_out
+        self._n_in, self._n_out, self._n_real_out = n_in, n_out, len(real_out)
+
+    def _split_transfers(self) -> None:
+        """The inputs' and outputs' typed (non-Float64) transfers (:mod:`cosim.engine.typed`)."""
+        from cosim.engine.typed import TypedTransfer
+
+        description = self.cache.get(self.path)[1]
+        self._typed_in = TypedTransfer(self._fmu, description, self.input_names, self.variables)
+        self._typed_out = TypedTransfer(self._fmu, description, self.output_names, self.variables)
+
+    def _real_inputs(self, values: np.ndarray) -> np.ndarray:
+        """Set the typed inputs of ``values``; return its Float64 part."""
+        if self._typed_in.typed:
+            self._guard("setting non-Float64 inputs", self._typed_in.write_from, values)
+            return values[self._typed_in.float_positions]
+        return values
 
     def set_inputs(self, values: np.ndarray) -> None:
+        values = self._real_inputs(values)
         if self._n_in:
             self._in_view[:] = values
             status = self._set_float64(self._instance, self._in_vr, self._n_in, self._in_buf, self._n_in)
@@ -182,9 +221,12 @@ class _Fmi3Component(BufferedOutputs):
 
     def get_outputs(self) -> np.ndarray:
         if self._n_out:
-            status = self._get_float64(self._instance, self._out_vr, self._n_out, self._out_buf, self._n_out)
+            n = self._n_real_out
+            status = self._get_float64(self._instance, self._out_vr, n, self._out_buf, n)
             if status > 1:
                 self._check(status, "fmi3GetFloat64")
+            if self._typed_out.typed:
+                self._guard("getting non-Float64 outputs", self._typed_out.read_into, self._out_view)
         return self._out_view
 
     def text_outputs(self) -> dict[str, str]:
@@ -277,8 +319,20 @@ class Fmi3CoSimulationComponent(_Fmi3Component):
             raise self._failed("fmi3DoStep", "the FMU requested termination", t)
 
 
+def _continuous_states(description: Any, path: Path) -> int:
+    """The number of continuous states an FMI 3.0 modelDescription declares (an array
+    derivative counts its elements)."""
+    by_reference = {v.valueReference: v for v in description.modelVariables}
+    count = 0
+    for unknown in description.derivatives:
+        variable = unknown.variable
+        count += int(np.prod(array_shape(variable, by_reference, path))) if variable.dimensions else 1
+    return count
+
+
 class _NoInput:
-    """The ``input`` fmpy's CVodeSolver applies in its root function (never called: no roots)."""
+    """The ``input`` fmpy's CVodeSolver applies in its root function: the master holds the
+    inputs over the interval, so there is nothing to apply."""
 
     def apply(self, time: float, **kwargs: Any) -> None:
         pass
@@ -303,6 +357,8 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
     """
 
     interface = "me"
+    _api = "fmi3"  # prefix of the FMI calls named in messages
+    _derivatives_name = "fmi3GetContinuousStateDerivatives"
 
     def __init__(self, name: str, variables: dict[str, VariableSpec], path: Path,
                  parameters: dict[str, Any], cache: FmuCache, feedthrough: bool | None = None,
@@ -323,7 +379,7 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
     # -- start ------------------------------------------------------------------------------------
 
     def start(self, start_time: float, stop_time: float) -> None:
-        from fmpy.fmi3 import FMU3Model, fmi3Boolean, fmi3Float64
+        from fmpy.fmi3 import FMU3Model, fmi3Boolean
 
         unzipped, description = self._description()
         self._instantiate(FMU3Model, description.modelExchange.modelIdentifier, unzipped, description)
@@ -338,47 +394,71 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         self._set_time_call = dll.fmi3SetTime
         self._set_states_call = dll.fmi3SetContinuousStates
         self._get_derivatives_call = dll.fmi3GetContinuousStateDerivatives
+        self._get_states_call = dll.fmi3GetContinuousStates
+        self._get_nominals_call = dll.fmi3GetNominalsOfContinuousStates
+        self._get_indicators_call = dll.fmi3GetEventIndicators
         self._completed_step_call = dll.fmi3CompletedIntegratorStep
         self._needs_completed_step = bool(description.modelExchange.needsCompletedIntegratorStep)
         self._enter_event, self._terminate = fmi3Boolean(), fmi3Boolean()
         self._completed_flags = (ctypes.byref(self._enter_event), ctypes.byref(self._terminate))
-        nx = description.numberOfContinuousStates
+        nx = _continuous_states(description, self.path)
         reported = self._guard("fmi3GetNumberOfContinuousStates", fmu.getNumberOfContinuousStates)
         if reported != nx:
             raise SimulationError(f"{self.name}: the FMU reports {reported} continuous states, "
                                   f"its modelDescription.xml {nx}")
         self._nx = nx
-        self._x_buf = (fmi3Float64 * max(nx, 1))()
-        self._x_view = np.ctypeslib.as_array(self._x_buf)[:nx]
-        self._dx_buf = (fmi3Float64 * max(nx, 1))()
-        self._dx_view = np.ctypeslib.as_array(self._dx_buf)[:nx]
-        self._nominal_buf = (fmi3Float64 * max(nx, 1))()
-        self._time = start_time
         self._fmu_time = math.nan
         self._set_time(start_time)  # pythonfmu3 FMUs do not learn the start time otherwise
+        self._begin_integration(description, start_time)
+
+    def _begin_integration(self, description: Any, start_time: float) -> None:
+        """What follows initialisation in both FMI versions, the FMU in Event Mode at
+        ``start_time``: buffers, the event iteration, Continuous-Time Mode, states, nominals,
+        event indicators, inputs and outputs, CVODE."""
+        fmu = self._fmu
+        nx = self._nx
+        self._nz = description.numberOfEventIndicators
+        self._z_buf = (ctypes.c_double * max(self._nz, 1))()
+        self._z_view = np.ctypeslib.as_array(self._z_buf)[: self._nz]
+        self._storm = EventStorm(self.name)
+        self.events = {"time": 0, "state": 0, "step": 0, "input": 0}
+        self.event_times: list[float] = []
+        self._x_buf = (ctypes.c_double * max(nx, 1))()
+        self._x_view = np.ctypeslib.as_array(self._x_buf)[:nx]
+        self._dx_buf = (ctypes.c_double * max(nx, 1))()
+        self._dx_view = np.ctypeslib.as_array(self._dx_buf)[:nx]
+        self._nominal_buf = (ctypes.c_double * max(nx, 1))()
+        self._time = start_time
         self._next_event = math.inf
         self._update_discrete_states(start_time)
-        self._guard("fmi3EnterContinuousTimeMode", fmu.enterContinuousTimeMode)
+        self._guard(f"{self._api}EnterContinuousTimeMode", fmu.enterContinuousTimeMode)
         self._read_states()
         self._read_nominals()
+        self._z = self._indicators()
         self._prepare_transfer()
-        self._discrete_inputs = any(self.variables[n].variability == "discrete" for n in self.input_names)
+        self._discrete_positions = np.array([k for k, n in enumerate(self.input_names)
+                                             if self.variables[n].variability == "discrete"], dtype=int)
+        self._discrete_inputs = bool(len(self._discrete_positions))
+        self._continuous_inputs = np.array([self.variables[n].variability != "discrete" for n in self.input_names],
+                                           dtype=bool)
+        self._last_inputs = np.full(len(self.input_names), np.nan)
+        self._last_discrete = np.full(len(self._discrete_positions), np.nan)
         self._held = np.full(self._n_in, np.nan)  # inputs of the last (re)start of CVODE
         if self.solver.solver == "cvode" and nx:
             self._start_cvode(start_time)
 
     def _read_states(self) -> None:
         if self._nx:
-            self._check(self._fmu.dll.fmi3GetContinuousStates(self._instance, self._x_buf, self._nx),
-                        "fmi3GetContinuousStates")
+            self._check(self._get_states_call(self._instance, self._x_buf, self._nx),
+                        f"{self._api}GetContinuousStates")
         self._x = self._x_view.copy()
         self._fmu_x = self._x  # the state vector the FMU holds
         self._restart = True
 
     def _read_nominals(self) -> None:
         if self._nx:
-            self._check(self._fmu.dll.fmi3GetNominalsOfContinuousStates(self._instance, self._nominal_buf, self._nx),
-                        "fmi3GetNominalsOfContinuousStates")
+            self._check(self._get_nominals_call(self._instance, self._nominal_buf, self._nx),
+                        f"{self._api}GetNominalsOfContinuousStates")
         self._nominals = np.ctypeslib.as_array(self._nominal_buf)[: self._nx].copy()
         if self._cvode is not None:
             self._set_tolerances()
@@ -389,7 +469,7 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         if t != self._fmu_time:
             status = self._set_time_call(self._instance, t)
             if status > 1:
-                self._check(status, "fmi3SetTime", t)
+                self._check(status, f"{self._api}SetTime", t)
             self._fmu_time = t
 
     def _set_states(self, x: Sequence[float]) -> None:
@@ -397,7 +477,7 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
             self._x_buf[: self._nx] = x  # a list (RK4's stages) or an array, into the ctypes buffer
             status = self._set_states_call(self._instance, self._x_buf, self._nx)
             if status > 1:
-                self._check(status, "fmi3SetContinuousStates", self._fmu_time)
+                self._check(status, f"{self._api}SetContinuousStates", self._fmu_time)
             self._fmu_x = x
 
     def _derivatives(self, t: float, x: Sequence[float]) -> list[float]:
@@ -409,7 +489,7 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         self.derivative_calls += 1
         status = self._get_derivatives_call(self._instance, self._dx_buf, self._nx)
         if status > 1:
-            self._check(status, "fmi3GetContinuousStateDerivatives", t)
+            self._check(status, self._derivatives_name, t)
         return self._dx_view.tolist()
 
     def _completed_integrator_step(self, t: float) -> None:
@@ -417,45 +497,69 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
             return
         status = self._completed_step_call(self._instance, True, *self._completed_flags)
         if status > 1:
-            self._check(status, "fmi3CompletedIntegratorStep", t)
+            self._check(status, f"{self._api}CompletedIntegratorStep", t)
         if self._terminate.value:
-            raise self._failed("fmi3CompletedIntegratorStep", "the FMU requested termination", t)
+            raise self._failed(f"{self._api}CompletedIntegratorStep", "the FMU requested termination", t)
         if self._enter_event.value:
-            self._event(t)
+            self._event(t, kind="step")
 
     # -- events ---------------------------------------------------------------------------------
+
+    _update_name = "fmi3UpdateDiscreteStates"
+
+    def _discrete_update(self) -> tuple[bool, bool, bool, bool, bool, float]:
+        """One call of the event iteration: (update needed, terminate, nominals changed,
+        states changed, next event time defined, next event time)."""
+        return self._guard(self._update_name, self._fmu.updateDiscreteStates)
 
     def _update_discrete_states(self, t: float) -> None:
         """Event iteration in Event Mode at ``t`` (the FMU must be in Event Mode)."""
         for _ in range(MAX_EVENT_ITERATIONS):
-            (need_update, terminate, nominals_changed, values_changed,
-             next_defined, next_time) = self._guard("fmi3UpdateDiscreteStates", self._fmu.updateDiscreteStates)
+            need_update, terminate, nominals_changed, values_changed, next_defined, next_time = self._discrete_update()
             if terminate:
-                raise self._failed("fmi3UpdateDiscreteStates", "the FMU requested termination", t)
+                raise self._failed(self._update_name, "the FMU requested termination", t)
             if not need_update:
                 break
         else:
             raise SimulationError(f"{self.name}: event iteration at t = {t:g} s did not converge "
-                                  f"in {MAX_EVENT_ITERATIONS} fmi3UpdateDiscreteStates calls")
+                                  f"in {MAX_EVENT_ITERATIONS} {self._update_name} calls")
         self._next_event = next_time if next_defined else math.inf
         if next_defined and next_time <= t:
             raise SimulationError(f"{self.name}: next time event {next_time:g} s is not after t = {t:g} s")
         self._pending = (nominals_changed, values_changed)
 
-    def _event(self, t: float, apply_inputs: bool = False) -> None:
-        """Handle an event at ``t``: Event Mode, event iteration, back to Continuous-Time Mode."""
+    def _event(self, t: float, apply_inputs: bool = False, kind: str = "time") -> None:
+        """Handle an event at ``t``: Event Mode, event iteration, back to Continuous-Time Mode.
+        ``kind`` (``"time"``, ``"state"``, ``"step"``, ``"input"``) is what is counted."""
         fmu = self._fmu
-        self._guard("fmi3EnterEventMode", fmu.enterEventMode)
+        self.events[kind] += 1
+        self._guard(f"{self._api}EnterEventMode", fmu.enterEventMode)
         if apply_inputs:
+            self._in_view[:] = self._real_inputs(self._last_inputs)
             self._send_inputs()
         self._update_discrete_states(t)
-        self._guard("fmi3EnterContinuousTimeMode", fmu.enterContinuousTimeMode)
+        self._guard(f"{self._api}EnterContinuousTimeMode", fmu.enterContinuousTimeMode)
         nominals_changed, values_changed = self._pending
         if values_changed:
             self._read_states()
         if nominals_changed:
             self._read_nominals()
+        self._z = self._indicators()  # the new reference of the indicators' domains
         self._restart = True
+
+    def _state_event(self, t: float) -> None:
+        """A state event located at ``t`` (the FMU at ``t``, past the crossing)."""
+        self.event_times.append(t)
+        self._storm.note(t)
+        self._event(t, kind="state")
+
+    def _indicators(self) -> np.ndarray:
+        """The event indicators at the FMU's current time and states (a copy)."""
+        if self._nz:
+            status = self._get_indicators_call(self._instance, self._z_buf, self._nz)
+            if status > 1:
+                self._check(status, f"{self._api}GetEventIndicators", self._fmu_time)
+        return self._z_view.copy()
 
     # -- the seam -------------------------------------------------------------------------------
 
@@ -465,13 +569,23 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
             self._check(status, "fmi3SetFloat64")
 
     def set_inputs(self, values: np.ndarray) -> None:
-        if not self._n_in:
+        if not len(self.input_names):
             return
-        self._in_view[:] = values
+        self._last_inputs = np.array(values, dtype=float)
         if self._discrete_inputs:
-            self._event(self._time, apply_inputs=True)  # discrete inputs change only in Event Mode
-        else:
-            self._send_inputs()
+            # discrete inputs change only in Event Mode, entered where one of them changed
+            discrete = self._last_inputs[self._discrete_positions]
+            if not np.array_equal(discrete, self._last_discrete):
+                self._last_discrete = discrete
+                self._event(self._time, apply_inputs=True, kind="input")
+                return
+        # Continuous-Time Mode: the continuous inputs only (Float64 through the fast path)
+        floats = self._typed_in.float_positions
+        if floats is not None:
+            self._guard("setting Float32 inputs", self._typed_in.write_from, values, self._continuous_inputs)
+            values = values[floats]
+        self._in_view[:] = values
+        self._send_inputs()
 
     def do_step(self, t: float, h: float) -> None:
         self._set_time(t)
@@ -496,16 +610,47 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         if self.solver.solver == "rk4":
             n = self.substeps if length == h else max(1, math.ceil(self.substeps * length / h - 1e-9))
             dt = length / n
-            x = self._x
+            start = t
             for k in range(n):
-                tk = t + k * dt
-                x = rk4_step(self._derivatives, tk, x, dt)
-                self._set_states(x)
-                self._completed_integrator_step(tk + dt)
-            self._x = x
+                end = t + (k + 1) * dt
+                while True:  # one RK4 step, or several where state events cut it
+                    x = self._x
+                    x_end = rk4_step(self._derivatives, start, x, end - start)
+                    self._set_states(x_end)
+                    if self._nz:
+                        z_end = self._indicators()
+                        if crossed(self._z, z_end):
+                            start = self._rk4_state_event(start, x, end, x_end, z_end)
+                            if start < end:
+                                continue
+                            break
+                        self._z = z_end
+                    self._x = x_end
+                    self._completed_integrator_step(end)
+                    start = end
+                    break
         else:
             self._cvode_step(t, t + length)
-            self._completed_integrator_step(t + length)
+
+    def _rk4_state_event(self, start: float, x: Sequence[float], end: float, x_end: Sequence[float],
+                         z_end: np.ndarray) -> float:
+        """Locate a crossing inside the RK4 step ``start -> end`` from ``x`` (re-integrated
+        from ``start`` for each trial time), finish the shortened step at the first point
+        past it, handle the event there and return its time."""
+        def indicators_at(time: float) -> np.ndarray:
+            self._set_states(rk4_step(self._derivatives, start, x, time - start))
+            self._set_time(time)
+            return self._indicators()
+
+        crossing = locate_crossing(indicators_at, start, end, self._z, z_end)
+        if crossing.time < end:
+            x_end = rk4_step(self._derivatives, start, x, crossing.time - start)
+        self._set_states(x_end)
+        self._set_time(crossing.time)
+        self._x = x_end
+        self._completed_integrator_step(crossing.time)  # the accepted, shortened step
+        self._state_event(crossing.time)
+        return crossing.time
 
     # -- CVODE ----------------------------------------------------------------------------------
 
@@ -542,11 +687,13 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
             ctypes.memmove(pointer, self._nominals.ctypes.data, 8 * n)
 
         def get_z(pointer: Any, n: int) -> None:
-            pass
+            status = self._get_indicators_call(instance, pointer, n)
+            if status > 1:
+                self._callback_status = status
 
         self._callback_status = 0
         max_step = self.solver.max_step if self.solver.max_step is not None else math.inf
-        self._cvode = CVodeSolver(nx=nx, nz=0, get_x=get_x, set_x=set_x, get_dx=get_dx, get_z=get_z,
+        self._cvode = CVodeSolver(nx=nx, nz=self._nz, get_x=get_x, set_x=set_x, get_dx=get_dx, get_z=get_z,
                                   get_nominals=get_nominals, set_time=set_time, input=_NoInput(),
                                   startTime=start_time, maxStep=max_step,
                                   relativeTolerance=self.solver.rtol, maxNumSteps=100_000)
@@ -556,6 +703,18 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
         self._set_stop_time.restype = ctypes.c_int
         self._cvode_time = sunrealtype(0.0)
         self._set_tolerances()
+        if self._nz:  # CVODE's dense output, to step past a root where an indicator is exactly 0
+            from fmpy.sundials.nvector_serial import NV_DATA_S, N_VNew_Serial
+            from fmpy.sundials.sundials_nvector import N_Vector
+
+            self._get_dky = sundials_cvode.CVodeGetDky
+            self._get_dky.argtypes = [ctypes.c_void_p, sunrealtype, ctypes.c_int, N_Vector]
+            self._get_dky.restype = ctypes.c_int
+            self._get_current_time = sundials_cvode.CVodeGetCurrentTime
+            self._get_current_time.argtypes = [ctypes.c_void_p, ctypes.POINTER(sunrealtype)]
+            self._get_current_time.restype = ctypes.c_int
+            self._dky = N_VNew_Serial(nx, self._cvode.sunctx)
+            self._dky_view = np.ctypeslib.as_array(NV_DATA_S(self._dky), (nx,))
 
     def _set_tolerances(self) -> None:
         from fmpy.sundials.cvode import CVodeSVtolerances
@@ -566,30 +725,82 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
             raise SimulationError(f"{self.name}: CVODE rejected the tolerances")
 
     def _cvode_step(self, t: float, end: float) -> None:
-        from fmpy.sundials.cvode import CV_NORMAL, CVode, CVodeReInit
+        """CVODE from ``t`` to ``end``; at each root it returns (the first point past a
+        crossing), the step is accepted there, the state event handled and CVODE restarted."""
+        from fmpy.sundials.cvode import CV_NORMAL, CV_ROOT_RETURN, CVode, CVodeReInit
 
         solver = self._cvode
-        if self._restart or not np.array_equal(self._held, self._in_view):
-            # the held inputs jump at t: restart the BDF history there
-            self._cvode_x[:] = self._x
-            if CVodeReInit(solver.cvode_mem, t, solver.x) != 0:
-                raise SimulationError(f"{self.name}: CVODE could not restart at t = {t:g} s")
-            self._held[:] = self._in_view
-            self._restart = False
-        self._set_stop_time(solver.cvode_mem, end)
-        self._callback_status = 0
-        flag = CVode(solver.cvode_mem, end, solver.x, ctypes.byref(self._cvode_time), CV_NORMAL)
-        if self._callback_status > 1:
-            self._check(self._callback_status, "a model-exchange call during CVODE's step", t)
-        if flag < 0:
-            info = solver.error_info
-            detail = info[3] if info else f"flag {flag}"
-            raise SimulationError(f"{self.name}: CVODE failed between t = {t:g} s and {end:g} s: {detail}"
-                                  + (f" ({self.last_error()})" if self.last_error() else ""))
-        self._x = self._cvode_x.copy()
-        self._set_time(end)
-        self._fmu_x = None
-        self._set_states(self._x)
+        while True:
+            if self._restart or not np.array_equal(self._held, self._in_view):
+                # the held inputs jump at t (or an event changed the FMU): restart the BDF history
+                self._cvode_x[:] = self._x
+                if CVodeReInit(solver.cvode_mem, t, solver.x) != 0:
+                    raise SimulationError(f"{self.name}: CVODE could not restart at t = {t:g} s")
+                self._held[:] = self._in_view
+                self._restart = False
+            self._set_stop_time(solver.cvode_mem, end)
+            self._callback_status = 0
+            flag = CVode(solver.cvode_mem, end, solver.x, ctypes.byref(self._cvode_time), CV_NORMAL)
+            if self._callback_status > 1:
+                self._check(self._callback_status, "a model-exchange call during CVODE's step", t)
+            if flag < 0:
+                info = solver.error_info
+                detail = info[3] if info else f"flag {flag}"
+                raise SimulationError(f"{self.name}: CVODE failed between t = {t:g} s and {end:g} s: {detail}"
+                                      + (f" ({self.last_error()})" if self.last_error() else ""))
+            reached = self._cvode_time.value if flag == CV_ROOT_RETURN else end
+            self._x = self._cvode_x.copy()
+            self._set_time(reached)
+            self._fmu_x = None
+            self._set_states(self._x)
+            event_time = None
+            if self._nz:
+                z = self._indicators()
+                if crossed(self._z, z):
+                    event_time = reached
+                elif flag == CV_ROOT_RETURN:  # CVODE stops where z = 0; FMI's domain changes just past
+                    event_time = self._past_cvode_root(reached, z)
+                else:
+                    self._z = z
+            if event_time is None:
+                if flag == CV_ROOT_RETURN:  # z touched 0 and turned back: no event, CVODE goes on
+                    t = reached
+                    continue
+                self._completed_integrator_step(end)
+                return
+            self._completed_integrator_step(event_time)
+            self._state_event(event_time)
+            if event_time >= end:
+                return
+            t = event_time
+
+    def _past_cvode_root(self, root: float, z_root: np.ndarray) -> float | None:
+        """The first point past CVODE's root ``root`` where an indicator has changed domain
+        (located to 1e-12 s on CVODE's dense output over its last step), with the FMU and
+        ``_x`` set there; None, the FMU left at ``root``, if none changes in that step."""
+        from fmpy.sundials.sundials_types import sunrealtype
+
+        mem = self._cvode.cvode_mem
+        current = sunrealtype(0.0)
+        self._get_current_time(mem, ctypes.byref(current))
+
+        def indicators_at(time: float) -> np.ndarray:
+            if self._get_dky(mem, time, 0, self._dky) != 0:
+                raise SimulationError(f"{self.name}: CVODE cannot interpolate at t = {time:.12g} s")
+            self._set_time(time)
+            self._set_states(self._dky_view.copy())
+            return self._indicators()
+
+        end = current.value
+        z_end = indicators_at(end) if end > root else z_root
+        if not crossed(self._z, z_end):
+            self._set_time(root)
+            self._set_states(self._x)
+            return None
+        crossing = locate_crossing(indicators_at, root, end, z_root, z_end)
+        indicators_at(crossing.time)
+        self._x = self._fmu_x
+        return crossing.time
 
 
 # -- glue for the master -------------------------------------------------------------------------
@@ -597,7 +808,8 @@ class Fmi3ModelExchangeComponent(_Fmi3Component):
 def fmi3_component(name: str, variables: dict[str, VariableSpec], path: Path, parameters: dict[str, Any],
                    cache: FmuCache, interface: str = "cs", solver: SolverSettings | None = None,
                    feedthrough: bool | None = None) -> Component:
-    """The component for one FMI 3.0 FMU and interface (``"cs"`` or ``"me"``).
+    """The component for one FMI 3.0 FMU and interface (``"cs"`` or ``"me"``)
+    (:func:`cosim.engine.master.fmu_component` takes an FMU of either version).
 
     Refuses, with a one-line ConfigurationError, an unknown interface or one the FMU does
     not offer (``interfaces_of(path)``).

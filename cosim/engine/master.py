@@ -39,15 +39,18 @@ from typing import Any, Mapping, NamedTuple, Protocol, Sequence
 
 import numpy as np
 
+from cosim.adapter.layout import VariableSpec
 from cosim.core.catalog import get_model
 from cosim.core.errors import ConfigurationError, SimulationError
 from cosim.engine import interrupts
 from cosim.engine.components import Component, FmuCache, NativeComponent
 from cosim.engine.fmi2 import Fmi2CoSimulationComponent
+from cosim.engine.fmi2_me import Fmi2ModelExchangeComponent
 from cosim.engine.fmi3 import fmi3_component
-from cosim.engine.fmu_info import read_fmu
+from cosim.engine.fmu_info import check_interface, read_fmu
 from cosim.engine.ordering import Feedthrough, Schedule
 from cosim.engine.ordering import schedule as make_schedule
+from cosim.engine.settings import SolverSettings
 from cosim.engine.system import SystemDescription
 
 __all__ = ["Recording", "Observer", "TimeSeriesObserver", "FixedStepAlgorithm", "simulate", "fmi_versions", "BACKENDS"]
@@ -85,6 +88,12 @@ class Recording:
     warnings : list of str
         What the user should know about how the run was done (a loop broken at a
         component of unknown feedthrough, say).
+    events : dict
+        Events each model-exchange component handled, by kind:
+        ``{"ball": {"time": 0, "state": 11, "step": 0, "input": 0}}``.
+    types : dict
+        Variable type of each column that is not Real (``"Integer"``, ``"Enumeration"``,
+        ``"Boolean"``, ``"Float32"``): :meth:`frame` gives those columns their dtype.
     """
 
     time: np.ndarray
@@ -96,6 +105,8 @@ class Recording:
     error: str | None = None
     status: str = "completed"
     warnings: list[str] = field(default_factory=list)
+    events: dict[str, dict[str, int]] = field(default_factory=dict)
+    types: dict[str, str] = field(default_factory=dict)
 
     @property
     def completed(self) -> bool:
@@ -106,6 +117,10 @@ class Recording:
         import pandas as pd
 
         frame = pd.DataFrame(self.values, columns=self.columns, index=pd.Index(self.time, name="time"))
+        if self.types:
+            from cosim.engine.typed import typed_frame
+
+            frame = typed_frame(frame, self.types)
         return frame
 
 
@@ -367,14 +382,29 @@ def _make_components(system: SystemDescription, backend: str, fmus: Mapping[str,
             if backend == "native":
                 raise ConfigurationError(
                     f"{name} is an external FMU ({spec.fmu}); the native backend runs catalogue models only")
-            if read_fmu(spec.fmu).fmi_version == "2.0":
-                component = Fmi2CoSimulationComponent(name, variables, spec.fmu, parameters, cache)
-            else:
-                component = fmi3_component(name, variables, spec.fmu, parameters, cache, spec.interface, solver,
-                                           feedthrough=name in direct)
+            component = fmu_component(name, variables, spec.fmu, parameters, cache, spec.interface, solver,
+                                      feedthrough=name in direct)
+            component.record_strings()
         component.feedthrough = name in direct
         components.append(component)
     return components, kinds
+
+
+def fmu_component(name: str, variables: dict[str, VariableSpec], path: Path, parameters: dict[str, Any],
+                  cache: FmuCache, interface: str = "cs", solver: SolverSettings | None = None,
+                  feedthrough: bool | None = None) -> Component:
+    """The component for an FMU of either version (an external one) and interface: FMI 2.0
+    co-simulation (:class:`cosim.engine.fmi2.Fmi2CoSimulationComponent`), FMI 2.0 model
+    exchange (:class:`cosim.engine.fmi2_me.Fmi2ModelExchangeComponent`), FMI 3.0 either
+    (:func:`cosim.engine.fmi3.fmi3_component`)."""
+    info = read_fmu(path)
+    if info.fmi_version != "2.0":
+        return fmi3_component(name, variables, path, parameters, cache, interface, solver, feedthrough)
+    check_interface(interface, info.interfaces, f"{name} ({Path(path).name})")
+    if interface == "me":
+        return Fmi2ModelExchangeComponent(name, variables, path, parameters, cache, feedthrough, solver)
+    return Fmi2CoSimulationComponent(name, variables, path, parameters, cache,
+                                     feedthrough=True if feedthrough is None else feedthrough)
 
 
 def simulate(system: SystemDescription, backend: str = "fmu", fmus: Mapping[str, Path] | None = None,
@@ -481,6 +511,7 @@ def _simulate(system: SystemDescription, backend: str, fmus: dict[str, Path], pr
             error += _start_value_hint(algorithm, where)
     finally:
         stack.close()
+        events = {c.name: dict(c.events) for c in components if isinstance(getattr(c, "events", None), dict)}
         for c in components:
             try:
                 c.close()
@@ -491,17 +522,19 @@ def _simulate(system: SystemDescription, backend: str, fmus: dict[str, Path], pr
     if algorithm is None:
         raise SimulationError("no component could be set up")
     count = recorder.count
-    units = {}
+    units, types = {}, {}
     for c in components:
         for name in c.output_names:
             units[f"{c.name}.{name}"] = c.variables[name].unit
+            if c.variables[name].type != "Real":
+                types[f"{c.name}.{name}"] = c.variables[name].type
     if interrupts.pending() and status == "failed":  # the signal made an FMU call fail
         status = "interrupted"
         error = f"interrupted by {interrupts.SIGNAL_NAMES[interrupts.pending()]} at t = {t:.6g} s"
     return Recording(time=recorder.time[:count].copy(), columns=algorithm.columns,
                      values=recorder.values[:count].copy(), units=units, text_outputs=texts,
                      wall_time=time.perf_counter() - started, error=error, status=status,
-                     warnings=warnings)
+                     warnings=warnings, events=events, types=types)
 
 
 def _start_value_hint(algorithm: FixedStepAlgorithm | None, name: str) -> str:

@@ -14,20 +14,33 @@ import datetime
 import math
 import os
 import re
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any
 
 from cosim.analysis.claims import Claim, evaluate_claims
 from cosim.core.errors import ResultError, RunInterrupted
 from cosim.io.results import PaperFigure, ResultSet, load_result
 from cosim.presentation import figures
+from cosim.presentation.calibration import recorded_calibrations
 from cosim.presentation.papers import OTHER, FigureSpec, TableSpec, group_by_paper
 from cosim.presentation.terminal import SHORT, format_number
 from cosim.study.reproduce import REPORT_FILE, Reproduction, reproduce
 
-__all__ = ["build_report", "report_context", "render", "load_result_sets", "Row", "claim_rows", "figure_rows",
-           "fidelity_sections", "fidelity_doc", "slug", "FIDELITY_DOC"]
+__all__ = [
+    "FIDELITY_DOC",
+    "Row",
+    "build_report",
+    "claim_rows",
+    "fidelity_doc",
+    "fidelity_sections",
+    "figure_rows",
+    "load_result_sets",
+    "render",
+    "report_context",
+    "slug",
+]
 
 #: docs/fidelity.md, shipped with the package: in a checkout ``cosim/presentation/fidelity.md`` is a
 #: symbolic link to it, which the wheel turns into a copy (package data), so a plain install
@@ -336,6 +349,7 @@ def report_context(sets: list[ResultSet], run_info: dict[str, Any] | None = None
                 specs = [FigureSpec(scenario=name, kind="error")]
             figures_out = [f for f in (figure_context(results, s) for s in specs) if f is not None]
             scenarios.append({"name": name, "title": results.metadata.get("title", name),
+                              "calibrations": recorded_calibrations(name),
                               "source": results.metadata.get("source", ""),
                               "description": results.metadata.get("description", "").strip(),
                               "status": results.status, "tables": tables, "figures": figures_out,
@@ -351,7 +365,7 @@ def report_context(sets: list[ResultSet], run_info: dict[str, Any] | None = None
         link[id(row)] = anchor if anchor in anchors else None
     return {
         "title": "robocosim: the seed papers reproduced",
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "rows": [{"row": r, "anchor": link[id(r)]} for r in rows],
         "summary": _summary(rows), "papers": papers_out,
         "environment": environment_context(sets, run_info),
