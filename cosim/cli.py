@@ -442,8 +442,8 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://host:8786)")
     p.add_argument("--set", action="append", default=[], metavar="INST.PARAM=VALUE",
                    help="override a parameter in every run (repeatable)")
-    p.add_argument("--backend", choices=("fmu", "native"), default="fmu",
-                   help="run the FMUs (default) or the same models natively")
+    p.add_argument("--backend", choices=("fmu", "native", "standalone"), default="fmu",
+                   help="run the Python FMUs (default), the same models natively, or their standalone C FMUs")
     p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
     p.add_argument("--out", help="calibration directory (default: results/<scenario>.calibration.<name>)")
     p.add_argument("--resume", action="store_true", help="go on with the journal in --out (no point is run twice)")

@@ -442,9 +442,9 @@ def run_calibration(plan: CalibrationPlan, out: str | Path | None = None, worker
     started_at = datetime.datetime.now(datetime.UTC)
     try:
         journal = Journal(directory, plan.settings(), resume=resume)
-        if plan.backend == "fmu":
+        if plan.backend != "native":  # the Python FMUs or the standalone ones
             systems = [c.scenario.cases[c.case].system for c in (*plan.fitted, *plan.held_out)]
-            prepare_fmus(systems, Path(plan.fmu_dir) if plan.fmu_dir else None, progress)
+            prepare_fmus(systems, Path(plan.fmu_dir) if plan.fmu_dir else None, progress, backend=plan.backend)
         bar = _bar(plan.spec.budget, progress)
         with interrupts.deferred(), _Runs(workers, scheduler) as runs:
             evaluator = _Evaluator(plan, journal, runs, plan.spec.budget, bar)

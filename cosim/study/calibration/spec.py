@@ -329,7 +329,7 @@ def plan_calibration(scenario: Scenario, spec: CalibrationSpec, backend: str = "
         ``load(name_or_path) -> Scenario`` for held-out cases of other scenarios
         (default :func:`cosim.study.scenario.load_scenario`).
     """
-    from cosim.engine.master import BACKENDS
+    from cosim.study.runner import BACKENDS  # fmu, native and standalone
     from cosim.study.scenario import load_scenario
     from cosim.study.sweep_spec import resolve_target
 
