@@ -22,16 +22,44 @@ def _build(args: argparse.Namespace) -> int:
     from fmpy.validation import validate_fmu
 
     from cosim.core.catalog import get_model, models
+    from cosim.core.errors import ConfigurationError
     from cosim.fmu.build import build_fmus, default_fmu_dir
     from cosim.study.runner import check_fmu_dir
 
-    names = args.models or list(models())
     directory = Path(args.out) if args.out else default_fmu_dir()
+    if args.standalone:
+        from cosim.fmu.standalone import DEFAULT_PLATFORMS, STANDALONE_MODELS, build_standalone_fmus
+
+        names = args.models or list(models())
+    else:
+        names = args.models or list(models())
+        if args.platform:
+            raise ConfigurationError("--platform chooses the binaries of standalone FMUs: add --standalone")
     for name in names:
         get_model(name)  # unknown model: one line, before building anything
     check_fmu_dir(directory)
-    paths = build_fmus(names, directory, force=True, progress=not args.quiet, fmi_version=args.fmi)
     problems = 0
+    if args.standalone:
+        from cosim.core.errors import BuildError
+
+        if len(names) == 1:  # one model asked for: its error is the command's one line
+            paths = build_standalone_fmus(names, directory, fmi_version=args.fmi,
+                                          platforms=args.platform or DEFAULT_PLATFORMS)
+        else:  # several: build what generates, one line on stderr for each model that does not
+            paths = []
+            for name in names:
+                try:
+                    paths += build_standalone_fmus([name], directory, fmi_version=args.fmi,
+                                                   platforms=args.platform or DEFAULT_PLATFORMS)
+                except BuildError as error:
+                    problems += 1
+                    print(f"robocosim: {error}".splitlines()[0], file=sys.stderr)
+            if problems:
+                print(f"robocosim: {problems} of {len(names)} model(s) not generated as standalone FMUs "
+                      f"(those that generate: {', '.join(n for n in STANDALONE_MODELS if n in names)})",
+                      file=sys.stderr)
+    else:
+        paths = build_fmus(names, directory, force=True, progress=not args.quiet, fmi_version=args.fmi)
     for path in paths:
         issues = validate_fmu(str(path))
         problems += len(issues)
@@ -59,10 +87,14 @@ def _list(args: argparse.Namespace) -> int:
         directory = Path(args.fmu_dir) if args.fmu_dir else default_fmu_dir()
         catalogue = models()
         width = max(map(len, catalogue), default=0)
-        print(f"models (FMU robocosim_<name>.fmu in {directory}; robocosim info NAME for its variables):")
+        from cosim.fmu.standalone import standalone_state
+
+        print(f"models (FMU robocosim_<name>.fmu in {directory}, then its standalone C FMU robocosim_<name>_c.fmu, "
+              "n/a: not generated yet; robocosim info NAME for its variables):")
         for name, cls in catalogue.items():
             state = fmu_state(fmu_path(name, directory)).replace("missing", "-")
-            print(f"  {name:<{width}}  {cls.kind:<11} {state:<8}  {cls.description}")
+            c_state = standalone_state(name, directory).replace("missing", "-")
+            print(f"  {name:<{width}}  {cls.kind:<11} {state:<8} c:{c_state:<8}  {cls.description}")
     return 0
 
 
@@ -80,6 +112,15 @@ def _info(args: argparse.Namespace) -> int:
         for version, interfaces in model_interfaces(cls).items():
             identifier = model_identifier(cls, 3 if version == "FMI 3.0" else 2)
             print(f"{version}: {identifier}.fmu, {' and '.join(names[i] for i in interfaces)}")
+        from cosim.fmu.build import default_fmu_dir
+        from cosim.fmu.standalone import STANDALONE_MODELS, standalone_identifier, standalone_state
+
+        if args.name in STANDALONE_MODELS:
+            state = standalone_state(args.name, default_fmu_dir())
+            print(f"standalone C: {standalone_identifier(cls)}.fmu, FMI 2.0 co-simulation ({state} in "
+                  f"{default_fmu_dir()}; robocosim build --standalone {args.name})")
+        else:
+            print("standalone C: not generated yet (robocosim build --standalone says why)")
         for title, ports in (("inputs", cls.inputs), ("outputs", cls.outputs)):
             print(f"{title}:")
             for port in ports:
@@ -240,7 +281,7 @@ def _export_ssp(args: argparse.Namespace) -> int:
 
     path = export_scenario_ssp(args.scenario, args.case, args.set, Path(args.out), args.fmi,
                                fmu_dir=Path(args.fmu_dir) if args.fmu_dir else None, stop_time=args.stop_time,
-                               step=args.step, parameter_files=args.ssv)
+                               step=args.step, parameter_files=args.ssv, standalone=args.standalone)
     print(f"{path}  (run it here with: robocosim run {path}; docs/ssp.md for libcosim, ecos, fmpy)")
     return 0
 
@@ -302,6 +343,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="FMI version: 2 (co-simulation, robocosim_<model>.fmu) or 3 (co-simulation, and model "
                         "exchange for plants, robocosim_<model>_fmi3.fmu)")
+    p.add_argument("--standalone", action="store_true",
+                   help="build standalone C FMUs (robocosim_<model>_c.fmu: no Python needed to run them; "
+                        "needs robocosim[standalone])")
+    p.add_argument("--platform", action="append", metavar="NAME",
+                   help="with --standalone: a platform to compile for (repeatable; default: linux64, win64, "
+                        "darwin64)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_build)
 
@@ -335,8 +382,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="run the models' FMI 2.0 (default) or FMI 3.0 co-simulation FMUs")
     p.add_argument("--out", help="result directory (default: results/<scenario>)")
-    p.add_argument("--backend", choices=("fmu", "native"), default="fmu",
-                   help="run the FMUs (default) or the same models natively")
+    p.add_argument("--backend", choices=("fmu", "native", "standalone"), default="fmu",
+                   help="run the Python FMUs (default), the same models natively, or their standalone C FMUs")
     p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
     p.add_argument("--plot", action="store_true", help="also write tracking.png")
     p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -362,8 +409,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a parameter in every run (repeatable)")
     p.add_argument("--stop-time", type=float, help="stop time T (s) of every run")
     p.add_argument("--step", type=float, help="communication step H (s) of every run")
-    p.add_argument("--backend", choices=("fmu", "native"), default="fmu",
-                   help="run the FMUs (default) or the same models natively")
+    p.add_argument("--backend", choices=("fmu", "native", "standalone"), default="fmu",
+                   help="run the Python FMUs (default), the same models natively, or their standalone C FMUs")
     p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
     p.add_argument("--out", help="result directory (default: results/<scenario>.<study or 'sweep'>)")
     p.add_argument("--keep-timeseries", action="store_true", help="keep each run's time series (out/runs/KEY)")
@@ -395,8 +442,8 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://host:8786)")
     p.add_argument("--set", action="append", default=[], metavar="INST.PARAM=VALUE",
                    help="override a parameter in every run (repeatable)")
-    p.add_argument("--backend", choices=("fmu", "native"), default="fmu",
-                   help="run the FMUs (default) or the same models natively")
+    p.add_argument("--backend", choices=("fmu", "native", "standalone"), default="fmu",
+                   help="run the Python FMUs (default), the same models natively, or their standalone C FMUs")
     p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
     p.add_argument("--out", help="calibration directory (default: results/<scenario>.calibration.<name>)")
     p.add_argument("--resume", action="store_true", help="go on with the journal in --out (no point is run twice)")
@@ -414,6 +461,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of the FMUs inside (default 2)")
     p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
     p.add_argument("--ssv", action="store_true", help="parameter values in .ssv files instead of inline")
+    p.add_argument("--standalone", action="store_true",
+                   help="ship the models' standalone C FMUs (robocosim_<model>_c.fmu, every FMI 2.0 platform) "
+                        "instead of the Python FMUs")
     p.add_argument("-o", "--out", required=True, help="the .ssp file to write")
     p.set_defaults(func=_export_ssp)
 
@@ -424,8 +474,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results",
                    help="directory for <scenario>/ results, report.html, reproduce.json (default: results)")
     p.add_argument("--stop-time", type=float, help="stop every case at T s (a short check, not the papers' runs)")
-    p.add_argument("--backend", choices=("fmu", "native"), default="fmu",
-                   help="run the FMUs (default) or the same models natively")
+    p.add_argument("--backend", choices=("fmu", "native", "standalone"), default="fmu",
+                   help="run the Python FMUs (default), the same models natively, or their standalone C FMUs")
     p.add_argument("--fmu-dir", help="FMU directory (built there when missing or stale)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_reproduce)

@@ -177,8 +177,8 @@ def reproduce(scenarios: Iterable[str] | None = None, out: str | Path = "results
     if (out / REPORT_FILE).is_dir():
         raise ResultError(f"{out / REPORT_FILE} is a directory; the report cannot be written there")
     fmu_path = Path(fmu_dir) if fmu_dir is not None else None
-    if backend == "fmu":
-        prepare_fmus((case.system for s in loaded.values() for case in s.cases.values()), fmu_path, progress)
+    prepare_fmus((case.system for s in loaded.values() for case in s.cases.values()), fmu_path, progress,
+                 backend=backend)
     tasks = plan_tasks(loaded.values(), overrides, backend, fmu_path)
     pending = {name: {t.key for t in tasks if t.key.split("/", 1)[0] == name} for name in loaded}
     arrived: dict[str, list[RunOutcome]] = {name: [] for name in loaded}

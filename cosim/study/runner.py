@@ -22,7 +22,8 @@ from cosim.analysis.metrics import metrics_frame
 from cosim.core.errors import ConfigurationError, RunInterrupted, SimulationError
 from cosim.core.files import writable_directory_problem
 from cosim.engine import interrupts
-from cosim.engine.master import BACKENDS, Observer, Recording, fmi_versions
+from cosim.engine.master import BACKENDS as ENGINE_BACKENDS
+from cosim.engine.master import Observer, Recording, fmi_versions
 from cosim.engine.master import simulate as engine_simulate
 from cosim.engine.system import SystemDescription
 from cosim.fmu.build import default_fmu_dir, ensure_fmus
@@ -30,7 +31,19 @@ from cosim.io.results import Result, ResultSet
 from cosim.io.storage import ResultWriter, check_target
 from cosim.study.scenario import Case, Scenario, load_scenario, tracked_signals
 
-__all__ = ["run_scenario", "run_case", "simulate", "fmus_of", "prepare_fmus", "versions", "set_metadata"]
+__all__ = ["run_scenario", "run_case", "simulate", "fmus_of", "prepare_fmus", "versions", "set_metadata", "BACKENDS",
+           "fmu_kind"]
+
+#: what runs the catalogue models: their Python FMUs ("fmu"), the model classes in Python
+#: ("native"), or their standalone C FMUs ("standalone", :mod:`cosim.fmu.standalone`) -- which
+#: the engine runs as FMUs like any other
+BACKENDS = (*ENGINE_BACKENDS, "standalone")
+
+
+def fmu_kind(backend: str) -> str | None:
+    """The kind of FMU a backend runs the catalogue models as: ``"python"``, ``"standalone"``
+    or None (native), as recorded in every result's metadata."""
+    return {"fmu": "python", "standalone": "standalone"}.get(backend)
 
 
 def versions() -> dict[str, str]:
@@ -47,26 +60,42 @@ def versions() -> dict[str, str]:
 
 
 def prepare_fmus(systems: Iterable[SystemDescription], fmu_dir: Path | None, progress: bool = False,
-                 fmi_version: int = 2) -> None:
-    """Build (or check) the FMUs of every catalogue model the systems use, before running.
+                 fmi_version: int = 2, backend: str = "fmu") -> None:
+    """Build (or check) the FMUs of every catalogue model the systems use, before running:
+    the Python FMUs (``backend="fmu"``), the standalone ones (``"standalone"``) or none
+    (``"native"``).
 
     SIGINT/SIGTERM stop it at once (RunInterrupted): building runs no FMU code.
     """
+    if backend == "native":
+        return
 
     directory = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
     check_fmu_dir(directory)
     with interrupts.immediate("while building FMUs"):
         for system in systems:
-            fmus_of(system, directory, fmi_version, progress)
+            fmus_of(system, directory, fmi_version, progress, standalone=backend == "standalone")
 
 
 def fmus_of(system: SystemDescription, fmu_dir: Path | None = None, fmi_version: int = 2,
-            progress: bool = False) -> dict[str, Path]:
+            progress: bool = False, standalone: bool = False, every_platform: bool = False) -> dict[str, Path]:
     """The FMU of every catalogue component of ``system`` (instance name -> path), built into
     ``fmu_dir`` where missing or stale, of the FMI version the engine runs it as
-    (:func:`cosim.engine.master.fmi_versions`)."""
+    (:func:`cosim.engine.master.fmi_versions`); with ``standalone``, its standalone C FMU
+    (:func:`cosim.fmu.standalone.ensure_standalone_fmus`, FMI 2.0 co-simulation), with this
+    machine's binary or, ``every_platform``, every FMI 2.0 platform's (to ship them)."""
 
     versions = fmi_versions(system, fmi_version)
+    if standalone:
+        from cosim.fmu.standalone import ensure_standalone_fmus
+
+        if any(v != 2 for v in versions.values()):
+            name = next(n for n, v in versions.items() if v != 2)
+            raise ConfigurationError(f"{name}: standalone FMUs are FMI 2.0 co-simulation FMUs only so far "
+                                     "(no FMI 3.0, no model exchange)")
+        built = ensure_standalone_fmus([system.components[n].model for n in versions], fmu_dir,
+                                       every_platform=every_platform)
+        return {n: built[system.components[n].model] for n in versions}
     paths: dict[str, Path] = {}
     for version in (2, 3):
         names = [n for n, v in versions.items() if v == version]
@@ -82,9 +111,13 @@ def simulate(system: SystemDescription, backend: str = "fmu", fmu_dir: Path | No
              cache: Any = None) -> Recording:
     """Run ``system`` as :func:`cosim.engine.master.simulate` does, its catalogue models'
     FMUs built first into ``fmu_dir`` (default :func:`cosim.fmu.build.default_fmu_dir`)
-    where missing or stale."""
-    fmus = fmus_of(system, fmu_dir, fmi_version, progress) if backend == "fmu" else {}
-    return engine_simulate(system, backend=backend, fmus=fmus, progress=progress, observers=observers,
+    where missing or stale; ``backend="standalone"`` runs their standalone C FMUs."""
+    if backend not in BACKENDS:
+        raise ConfigurationError(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
+    fmus = fmus_of(system, fmu_dir, fmi_version, progress, standalone=backend == "standalone") \
+        if backend != "native" else {}
+    return engine_simulate(system, backend="native" if backend == "native" else "fmu", fmus=fmus,
+                           progress=progress, observers=observers,
                            fmi_version=fmi_version, cache=cache)
 
 
@@ -139,7 +172,8 @@ def run_case(scenario: Scenario, name: str, system: SystemDescription | None = N
     recording = simulate(system, backend=backend, fmu_dir=fmu_dir, progress=progress, fmi_version=fmi_version,
                          cache=cache)
     result = _result(scenario, case, system, recording, backend, package_versions or versions())
-    result.metadata["fmi_version"] = fmi_version if backend == "fmu" else None
+    result.metadata["fmi_version"] = fmi_version if backend == "fmu" else 2 if backend == "standalone" else None
+    result.metadata["fmu_kind"] = fmu_kind(backend)
     return result
 
 
@@ -186,7 +220,9 @@ def run_scenario(scenario: Scenario | str | Path, cases: list[str] | None = None
     assignments, stop_time, step, algorithm, interface, solver, rtol, atol, max_step : optional
         Overrides for every case (see :func:`cosim.study.scenario.load_scenario`); only when
         ``scenario`` is not loaded yet.
-    backend : {"fmu", "native"}
+    backend : {"fmu", "native", "standalone"}
+        The Python FMUs, the models natively, or their standalone C FMUs (recorded in each
+        result's metadata).
     fmi_version : {2, 3}
         Run catalogue models as their FMI 2.0 (default) or FMI 3.0 FMUs; plants with
         ``interface = "me"`` always run as FMI 3.0 model exchange.
@@ -240,8 +276,7 @@ def run_scenario(scenario: Scenario | str | Path, cases: list[str] | None = None
     writer = ResultWriter(out) if out is not None else None
     stopped: SimulationError | None = None
     with interrupts.deferred(), (writer if writer is not None else contextlib.nullcontext()):
-        if backend == "fmu":
-            prepare_fmus((scenario.cases[n].system for n in order), fmu_dir, progress, fmi_version)
+        prepare_fmus((scenario.cases[n].system for n in order), fmu_dir, progress, fmi_version, backend)
         current = None
         for name in order:
             if interrupts.pending():

@@ -12,8 +12,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from cosim.core.errors import ConfigurationError
-from cosim.engine.master import BACKENDS
 from cosim.study.parallel import RunTask
+from cosim.study.runner import BACKENDS
 from cosim.study.scenario import Scenario
 from cosim.study.sweep_spec import SweepSpec, check_spec, plain, resolve_target
 

@@ -85,9 +85,9 @@ def run_sweep(plan: SweepPlan, out: str | Path | None = None, workers: int | Non
                 store.add(row, outcome.result if plan.keep_timeseries and outcome.result is not None else None)
 
         try:
-            if tasks and plan.backend == "fmu":
+            if tasks:
                 prepare_fmus({t.case: plan.scenario.cases[t.case].system for t in tasks}.values(),
-                             Path(plan.fmu_dir) if plan.fmu_dir else None, progress)
+                             Path(plan.fmu_dir) if plan.fmu_dir else None, progress, backend=plan.backend)
             if tasks:
                 run_tasks(tasks, workers=workers, scheduler=scheduler, on_outcome=arrived, progress=progress,
                           description=f"{plan.scenario.name} {plan.spec.name}")
