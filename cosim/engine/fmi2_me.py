@@ -126,15 +126,7 @@ class Fmi2ModelExchangeComponent(Fmi3ModelExchangeComponent):
         dll = self._fmu.dll
         self._set_real, self._get_real = dll.fmi2SetReal, dll.fmi2GetReal
         self._split_transfers()
-        real_in, real_out = self._typed_in.float_names, self._typed_out.float_names  # Real outputs come first
-        n_in, n_out = len(real_in), len(self.output_names)
-        self._in_vr = (fmi2ValueReference * n_in)(*[self.variables[n].value_reference for n in real_in])
-        self._out_vr = (fmi2ValueReference * len(real_out))(*[self.variables[n].value_reference for n in real_out])
-        self._in_buf = (fmi2Real * n_in)()
-        self._out_buf = (fmi2Real * n_out)()
-        self._in_view = np.ctypeslib.as_array(self._in_buf) if n_in else np.zeros(0)
-        self._out_view = np.ctypeslib.as_array(self._out_buf) if n_out else np.zeros(0)
-        self._n_in, self._n_out, self._n_real_out = n_in, n_out, len(real_out)
+        self._real_buffers(fmi2ValueReference, fmi2Real)
 
     def _send_inputs(self) -> None:
         status = self._set_real(self._instance, self._in_vr, self._n_in, self._in_buf)

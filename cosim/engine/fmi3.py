@@ -186,12 +186,17 @@ class _Fmi3Component(BufferedOutputs):
         self._set_float64, self._get_float64 = dll.fmi3SetFloat64, dll.fmi3GetFloat64
         self._instance = self._fmu.component
         self._split_transfers()
+        self._real_buffers(fmi3ValueReference, fmi3Float64)
+
+    def _real_buffers(self, reference_type: type, real_type: type) -> None:
+        """The value references and ctypes buffers of the Real inputs and outputs (typed ones
+        after them in the output row), in the FMI version's ctypes types."""
         real_in, real_out = self._typed_in.float_names, self._typed_out.float_names  # Real outputs come first
         n_in, n_out = len(real_in), len(self.output_names)
-        self._in_vr = (fmi3ValueReference * n_in)(*[self.variables[n].value_reference for n in real_in])
-        self._out_vr = (fmi3ValueReference * len(real_out))(*[self.variables[n].value_reference for n in real_out])
-        self._in_buf = (fmi3Float64 * n_in)()
-        self._out_buf = (fmi3Float64 * n_out)()
+        self._in_vr = (reference_type * n_in)(*[self.variables[n].value_reference for n in real_in])
+        self._out_vr = (reference_type * len(real_out))(*[self.variables[n].value_reference for n in real_out])
+        self._in_buf = (real_type * n_in)()
+        self._out_buf = (real_type * n_out)()
         self._in_view = np.ctypeslib.as_array(self._in_buf) if n_in else np.zeros(0)
         self._out_view = np.ctypeslib.as_array(self._out_buf) if n_out else np.zeros(0)
         self._n_in, self._n_out, self._n_real_out = n_in, n_out, len(real_out)
